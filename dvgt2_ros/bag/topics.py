@@ -1,0 +1,53 @@
+# Copyright 2026 The dvgt2_ros Authors
+# SPDX-License-Identifier: Apache-2.0
+"""Topic layout of the converted bags, shared by the converters, the node presets and the runner.
+
+Camera lists are in the model's view order (the order DVGT-2 was trained and evaluated with):
+the same camera must sit at the same view index in every frame.
+"""
+
+NUSCENES_CAMERAS = (
+    'CAM_FRONT', 'CAM_FRONT_RIGHT', 'CAM_FRONT_LEFT', 'CAM_BACK', 'CAM_BACK_RIGHT', 'CAM_BACK_LEFT',
+)
+OPENSCENE_CAMERAS = (
+    'CAM_F0', 'CAM_B0', 'CAM_L0', 'CAM_L1', 'CAM_L2', 'CAM_R0', 'CAM_R1', 'CAM_R2',
+)
+
+TF = '/tf'
+TF_STATIC = '/tf_static'
+EGO_ODOM = '/ego/odom'              # nav_msgs/Odometry: pose in map, twist in base_link
+EGO_ACCEL = '/ego/accel'            # geometry_msgs/AccelStamped in base_link
+EGO_COMMAND = '/ego/command'        # std_msgs/UInt8, NAVSIM order (see COMMAND_*)
+DATASET_FRAME = '/dataset/frame'    # std_msgs/String, JSON with dataset tokens
+GT_EGO_FUTURE = '/ground_truth/ego_future'  # nav_msgs/Path in base_link at the key frame
+GT_BOXES = '/ground_truth/boxes'    # visualization_msgs/MarkerArray, one CUBE per annotation
+LIDAR_POINTS = '/lidar_top/points'  # sensor_msgs/PointCloud2 in the lidar frame
+
+# Driving command values on EGO_COMMAND (NAVSIM one-hot order).
+COMMAND_LEFT = 0
+COMMAND_STRAIGHT = 1
+COMMAND_RIGHT = 2
+COMMAND_UNKNOWN = 3
+
+MAP_FRAME = 'map'
+BASE_FRAME = 'base_link'
+
+
+def camera_frame_id(channel: str) -> str:
+    """Optical frame id of a camera channel (lower-case channel name, as nuscenes2mcap does)."""
+    return channel.lower()
+
+
+def nuscenes_image_topic(channel: str) -> str:
+    """CompressedImage topic of a nuScenes camera (images are already rectified)."""
+    return f'/{channel.lower()}/image_rect/compressed'
+
+
+def openscene_image_topic(channel: str) -> str:
+    """CompressedImage topic of an OpenScene camera (images are distorted, hence image_raw)."""
+    return f'/{channel.lower()}/image_raw/compressed'
+
+
+def camera_info_topic(channel: str) -> str:
+    """CameraInfo topic of a camera channel."""
+    return f'/{channel.lower()}/camera_info'

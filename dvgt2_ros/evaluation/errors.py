@@ -1,0 +1,7 @@
+# Copyright 2026 The dvgt2_ros Authors
+# SPDX-License-Identifier: Apache-2.0
+"""The one exception type of the evaluation package."""
+
+
+class EvaluationError(Exception):
+    """Inputs to a metric or the evaluation command are inconsistent; the message names the value."""

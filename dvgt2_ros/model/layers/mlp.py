@@ -1,0 +1,21 @@
+# Copyright 2026 The dvgt2_ros Authors
+# SPDX-License-Identifier: Apache-2.0
+"""Two-layer perceptron with exact GELU (keys `fc1`, `fc2`)."""
+
+import torch
+from torch import nn
+
+
+class Mlp(nn.Module):
+    """Linear(in, hidden) -> GELU -> Linear(hidden, out)."""
+
+    def __init__(self, in_features: int, hidden_features: int, out_features: int | None = None,
+                 bias: bool = True):
+        super().__init__()
+        self.fc1 = nn.Linear(in_features, hidden_features, bias=bias)
+        self.act = nn.GELU()
+        self.fc2 = nn.Linear(hidden_features, out_features or in_features, bias=bias)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """[..., in] -> [..., out]."""
+        return self.fc2(self.act(self.fc1(x)))

@@ -1,0 +1,162 @@
+# Copyright 2026 The dvgt2_ros Authors
+# SPDX-License-Identifier: Apache-2.0
+"""Image preprocessing identical to the official `load_and_preprocess_images`.
+
+crop mode (default): width 512, height round(h * 512 / w / 16) * 16 (Python round, i.e. half to
+even), PIL bicubic, then a centred crop to 512 rows when taller. pad mode: the longer side
+becomes 512, the other round(.../16)*16, then centred padding to 512 x 512 with 1.0. Images of
+different sizes are finally padded (centred, floor half on top/left) to the largest H and W with
+1.0. RGBA is composited onto opaque white. Values are uint8 / 255; ImageNet normalisation
+happens inside the model.
+
+Two entry points give the same tensor for the same pixels: `load_and_preprocess_images` reads a
+folder of frame_* sub-folders like the official loader, and `preprocess_frame` takes decoded
+uint8 camera images (what the ROS node has).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+import re
+from typing import Sequence
+
+from dvgt2_ros.model.errors import ModelError
+import numpy as np
+from PIL import Image
+import torch
+import torch.nn.functional as F
+
+TARGET_SIZE = 512
+PATCH = 16
+IMAGE_SUFFIXES = ('.jpg', '.jpeg', '.png', '.bmp', '.tiff')
+RESIZE_BACKENDS = ('pil', 'torch')
+
+
+def target_size(height: int, width: int, mode: str = 'crop') -> tuple[int, int]:
+    """(new_h, new_w) before cropping/padding, exactly as the official loader computes them."""
+    if mode == 'crop':
+        return round(height * (TARGET_SIZE / width) / PATCH) * PATCH, TARGET_SIZE
+    if mode == 'pad':
+        if width >= height:
+            return round(height * (TARGET_SIZE / width) / PATCH) * PATCH, TARGET_SIZE
+        return TARGET_SIZE, round(width * (TARGET_SIZE / height) / PATCH) * PATCH
+    raise ModelError(f'preprocess mode must be "crop" or "pad", got {mode!r}')
+
+
+def to_rgb(image: np.ndarray | Image.Image) -> Image.Image:
+    """Convert to an RGB PIL image; RGBA is alpha-composited onto white, other modes converted."""
+    if isinstance(image, np.ndarray):
+        if image.dtype != np.uint8 or image.ndim not in (2, 3) or (
+                image.ndim == 3 and image.shape[2] not in (3, 4)):
+            raise ModelError(f'expected a uint8 HxW, HxWx3 or HxWx4 image, got dtype '
+                             f'{image.dtype!s} shape {image.shape!r}')
+        image = Image.fromarray(image)
+    if image.mode == 'RGBA':
+        white = Image.new('RGBA', image.size, (255, 255, 255, 255))
+        image = Image.alpha_composite(white, image)
+    return image.convert('RGB')
+
+
+def resize_image(image: np.ndarray | Image.Image, mode: str = 'crop', backend: str = 'pil'
+                 ) -> np.ndarray:
+    """Resize (and crop in crop mode) one image for the model.
+
+    Args:
+        image: uint8 HxWx3 (RGB), HxWx4 (RGBA), HxW, or a PIL image.
+        mode: 'crop' or 'pad' (pad mode's 512 x 512 padding is applied by `stack_views`).
+        backend: 'pil' reproduces the official loader bit for bit; 'torch' uses
+            torch's antialiased bicubic on uint8, ~5x faster on a 1600x900 image and within 1/255
+            of PIL on ~0.5 % of the pixels (documented in README).
+
+    Returns:
+        uint8 [h, w, 3].
+    """
+    if backend not in RESIZE_BACKENDS:
+        raise ModelError(f'resize backend must be one of {RESIZE_BACKENDS!r}, got {backend!r}')
+    rgb = to_rgb(image)
+    width, height = rgb.size
+    new_h, new_w = target_size(height, width, mode)
+    if backend == 'pil':
+        out = np.array(rgb.resize((new_w, new_h), Image.Resampling.BICUBIC))
+    else:
+        pixels = torch.from_numpy(np.array(rgb)).permute(2, 0, 1)[None]
+        out = F.interpolate(pixels, size=(new_h, new_w), mode='bicubic', antialias=True)
+        out = out[0].permute(1, 2, 0).numpy()
+    if mode == 'crop' and new_h > TARGET_SIZE:
+        top = (new_h - TARGET_SIZE) // 2
+        out = out[top:top + TARGET_SIZE]
+    return np.ascontiguousarray(out)
+
+
+def _pad_to(image: torch.Tensor, height: int, width: int) -> torch.Tensor:
+    """Centre-pad [3, h, w] to [3, height, width] with 1.0 (floor half on top/left)."""
+    pad_h, pad_w = height - image.shape[1], width - image.shape[2]
+    if pad_h == 0 and pad_w == 0:
+        return image
+    return F.pad(image, (pad_w // 2, pad_w - pad_w // 2, pad_h // 2, pad_h - pad_h // 2),
+                 value=1.0)
+
+
+def stack_views(resized: Sequence[np.ndarray], mode: str = 'crop') -> torch.Tensor:
+    """Resized uint8 views -> float tensor [V, 3, H, W] in [0, 1], padded to a common size."""
+    views = [torch.from_numpy(np.ascontiguousarray(r)).permute(2, 0, 1).float() / 255.0
+             for r in resized]
+    if mode == 'pad':
+        views = [_pad_to(v, TARGET_SIZE, TARGET_SIZE) for v in views]
+    height = max(v.shape[1] for v in views)
+    width = max(v.shape[2] for v in views)
+    return torch.stack([_pad_to(v, height, width) for v in views])
+
+
+def padded_uint8(resized: Sequence[np.ndarray], mode: str = 'crop') -> np.ndarray:
+    """Lay out like `stack_views` but in uint8 [V, H, W, 3] (padding = 255), for colours."""
+    return (stack_views(resized, mode).permute(0, 2, 3, 1) * 255.0).round().to(
+        torch.uint8).numpy()
+
+
+def preprocess_frame(images: Sequence[np.ndarray | Image.Image], mode: str = 'crop',
+                     backend: str = 'pil') -> torch.Tensor:
+    """Turn the decoded camera images of one frame into [V, 3, H, W] float in [0, 1]."""
+    if not images:
+        raise ModelError('a frame needs at least one view')
+    return stack_views([resize_image(image, mode, backend) for image in images], mode)
+
+
+def _frame_number(path: Path) -> tuple[int, int | str]:
+    tail = path.name.rsplit('_', 1)[-1]
+    return (0, int(tail)) if re.fullmatch(r'\d+', tail) else (1, path.name)
+
+
+def load_and_preprocess_images(data_dir: str | Path, mode: str = 'crop', start_frame: int = 0,
+                               end_frame: int | None = None) -> torch.Tensor:
+    """Load data_dir/frame_*/<views sorted by file name> like the official loader.
+
+    Returns:
+        [1, T, V, 3, H, W] float in [0, 1].
+
+    Raises:
+        ModelError: no frame folders, no images, or a frame with a different view count.
+    """
+    root = Path(data_dir)
+    if not root.is_dir():
+        raise ModelError(f'image folder {str(root)!r} does not exist')
+    frames = sorted((p for p in root.iterdir() if p.is_dir() and 'frame_' in p.name),
+                    key=_frame_number)[start_frame:end_frame]
+    if not frames:
+        raise ModelError(f'no frame_* folders in {str(root)!r}')
+    tensors = []
+    for frame in frames:
+        files = sorted(p for p in frame.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+        if not files:
+            raise ModelError(f'no images in {str(frame)!r}')
+        if tensors and len(files) != len(tensors[0]):
+            raise ModelError(f'{str(frame)!r} has {len(files)!r} views, the first frame has '
+                             f'{len(tensors[0])!r}')
+        resized = []
+        for path in files:
+            with Image.open(path) as image:
+                resized.append(resize_image(image, mode))
+        tensors.append(resized)
+    flat = stack_views([r for frame in tensors for r in frame], mode)
+    views = len(tensors[0])
+    return flat.reshape(1, len(tensors), views, *flat.shape[1:])

@@ -1,0 +1,39 @@
+# Copyright 2026 The dvgt2_ros Authors
+# SPDX-License-Identifier: Apache-2.0
+"""Packaging for dvgt2_ros (ament_python): executables land in lib/dvgt2_ros for `ros2 run`."""
+
+from glob import glob
+import os
+
+from setuptools import find_packages, setup
+
+PACKAGE = 'dvgt2_ros'
+
+# Every executable of the package: `ros2 run dvgt2_ros <name>`.
+EXECUTABLES = {
+    'dvgt2_node': 'dvgt2_ros.ros.dvgt2_node:main',
+}
+
+setup(
+    name=PACKAGE,
+    version='0.1.0',
+    packages=find_packages(exclude=['test', 'test.*']),
+    package_data={PACKAGE: ['py.typed']},
+    data_files=[
+        ('share/ament_index/resource_index/packages', [f'resource/{PACKAGE}']),
+        (f'share/{PACKAGE}', ['package.xml']),
+        (os.path.join('share', PACKAGE, 'config'), glob('config/*.yaml')),
+        (os.path.join('share', PACKAGE, 'launch'), glob('launch/*.launch.py')),
+        (os.path.join('share', PACKAGE, 'rviz'), glob('rviz/*.rviz')),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='dvgt2_ros maintainers',
+    maintainer_email='maintainers@dvgt2-ros.org',
+    description='DVGT-2 streaming geometry, ego motion and trajectories for ROS 2 Jazzy.',
+    license='Apache-2.0',
+    extras_require={'test': ['pytest']},
+    entry_points={
+        'console_scripts': [f'{name} = {target}' for name, target in EXECUTABLES.items()],
+    },
+)

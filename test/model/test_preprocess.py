@@ -1,0 +1,90 @@
+# Copyright 2026 The dvgt2_ros Authors
+# SPDX-License-Identifier: Apache-2.0
+"""Preprocessing rules of the official loader, on images made here."""
+
+import numpy as np
+from PIL import Image
+import pytest
+
+from dvgt2_ros.model import ModelError
+from dvgt2_ros.model.preprocess import (load_and_preprocess_images, padded_uint8,
+                                        preprocess_frame, resize_image, target_size)
+
+
+def smooth_image(height, width, seed=0, channels=3):
+    rng = np.random.default_rng(seed)
+    ramp = np.linspace(0, 255, width)[None, :, None] * np.ones((height, 1, channels))
+    return np.clip(ramp + rng.normal(0, 20, (height, width, channels)), 0, 255).astype(np.uint8)
+
+
+@pytest.mark.parametrize('height, width, expected', [
+    (900, 1600, (288, 512)),      # nuScenes
+    (1080, 1920, (288, 512)),     # nuPlan / OpenScene
+    (1200, 1920, (320, 512)),     # DDAD 1.6
+    (375, 1242, (160, 512)),      # KITTI 3.3: Python round gives 160 (the dataset code: 144)
+    (120, 200, (304, 512)),
+    (160, 90, (912, 512)),
+])
+def test_target_size_follows_the_official_rounding(height, width, expected):
+    assert target_size(height, width) == expected
+
+
+def test_crop_mode_crops_tall_images_to_512_rows():
+    assert resize_image(smooth_image(160, 90)).shape == (512, 512, 3)
+    assert resize_image(smooth_image(900, 1600)).shape == (288, 512, 3)
+
+
+def test_pad_mode_pads_to_a_square_with_white():
+    frame = preprocess_frame([smooth_image(90, 160)], mode='pad')
+    assert frame.shape == (1, 3, 512, 512)
+    assert float(frame[0, :, :112].min()) == 1.0 and float(frame[0, :, -112:].min()) == 1.0
+
+
+def test_mixed_sizes_are_centre_padded_with_white():
+    frame = preprocess_frame([smooth_image(120, 200), smooth_image(90, 160)])
+    assert frame.shape == (2, 3, 304, 512)
+    # 288 rows padded by 8 on top and 8 at the bottom
+    assert float(frame[1, :, :8].min()) == 1.0 and float(frame[1, :, -8:].min()) == 1.0
+    assert float(frame[1, :, 8:-8].min()) < 1.0
+    colours = padded_uint8([resize_image(smooth_image(120, 200)), resize_image(
+        smooth_image(90, 160))])
+    assert colours.shape == (2, 304, 512, 3) and colours[1, :8].min() == 255
+
+
+def test_rgba_is_composited_onto_white():
+    rgba = np.zeros((90, 160, 4), dtype=np.uint8)        # fully transparent black
+    frame = preprocess_frame([rgba])
+    assert float(frame.min()) == 1.0
+
+
+def test_file_loader_equals_decoded_frames(tmp_path):
+    images = {'CAM_B': smooth_image(90, 160, 1), 'CAM_A': smooth_image(90, 160, 2)}
+    for t in (2, 10):
+        (tmp_path / f'frame_{t}').mkdir()
+        for name, image in images.items():
+            Image.fromarray(np.roll(image, t, axis=1)).save(tmp_path / f'frame_{t}' / f'{name}.png')
+    loaded = load_and_preprocess_images(tmp_path)
+    assert loaded.shape == (1, 2, 2, 3, 288, 512)
+    for i, t in enumerate((2, 10)):          # numeric frame order, alphabetical views
+        frame = preprocess_frame([np.roll(images['CAM_A'], t, axis=1),
+                                  np.roll(images['CAM_B'], t, axis=1)])
+        assert np.array_equal(loaded[0, i].numpy(), frame.numpy())
+
+
+def test_torch_backend_stays_within_two_levels_of_pil():
+    image = smooth_image(900, 1600, 4)
+    exact = resize_image(image).astype(int)
+    fast = resize_image(image, backend='torch').astype(int)
+    assert np.abs(exact - fast).max() <= 2
+    assert (exact != fast).mean() < 0.05
+
+
+def test_bad_inputs_name_the_problem(tmp_path):
+    with pytest.raises(ModelError, match='float32'):
+        resize_image(np.zeros((4, 4, 3), dtype=np.float32))
+    with pytest.raises(ModelError, match='sideways'):
+        target_size(10, 10, 'sideways')
+    with pytest.raises(ModelError, match='does not exist'):
+        load_and_preprocess_images(tmp_path / 'missing')
+    with pytest.raises(ModelError, match='no frame_'):
+        load_and_preprocess_images(tmp_path)
