@@ -12,6 +12,11 @@ PACKAGE = 'dvgt2_ros'
 # Every executable of the package: `ros2 run dvgt2_ros <name>`.
 EXECUTABLES = {
     'dvgt2_node': 'dvgt2_ros.ros.dvgt2_node:main',
+    'dvgt2_echo': 'dvgt2_ros.ros.echo:main',
+    'nuscenes_to_bag': 'dvgt2_ros.bag.nuscenes:main',
+    'openscene_to_bag': 'dvgt2_ros.bag.openscene:main',
+    'make_sample_scene': 'dvgt2_ros.bag.sample_scene:main',
+    'play_bag': 'dvgt2_ros.bag.player:main',
 }
 
 setup(

@@ -11,7 +11,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def golden_dir() -> Path | None:
-    """The official-code golden vectors: $DVGT2_GOLDEN_DIR, else ../shared/golden."""
+    """Find the official-code golden vectors: $DVGT2_GOLDEN_DIR, else ../shared/golden."""
     candidates = [os.environ.get('DVGT2_GOLDEN_DIR'), ROOT.parent / 'shared' / 'golden']
     for candidate in candidates:
         if candidate and (Path(candidate) / 'tiny_state_dict.safetensors').is_file():

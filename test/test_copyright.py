@@ -12,14 +12,16 @@ HEADER = ('# Copyright 2026 The dvgt2_ros Authors', '# SPDX-License-Identifier: 
 
 
 def tracked_sources():
-    """Python and shell sources of the repository (git-tracked, or all under the tree outside git)."""
+    """List the Python and shell sources (git-tracked, or the whole tree outside git)."""
     try:
-        out = subprocess.run(['git', 'ls-files', '--cached', '--others', '--exclude-standard'],
-                             cwd=ROOT, check=True, capture_output=True, text=True).stdout.split()
+        listing = ['git', 'ls-files', '--cached', '--others', '--exclude-standard']
+        out = subprocess.run(listing, cwd=ROOT, check=True, capture_output=True,
+                             text=True).stdout.split()
         files = [ROOT / name for name in out]
     except (OSError, subprocess.CalledProcessError):
         files = [p for p in ROOT.rglob('*') if '.venv' not in p.parts]
-    return sorted(p for p in files if p.is_file() and (p.suffix in ('.py', '.sh') or p.name == 'run'))
+    return sorted(p for p in files
+                  if p.is_file() and (p.suffix in ('.py', '.sh') or p.name == 'run'))
 
 
 def header_lines(path):
@@ -42,5 +44,7 @@ def test_every_source_has_the_licence_header():
 @pytest.mark.copyright
 @pytest.mark.linter
 def test_licence_file_matches_package_xml():
-    assert (ROOT / 'LICENSE').read_text().startswith('\n                                 Apache License')
+    licence = (ROOT / 'LICENSE').read_text()
+    assert licence.split('\n')[1].strip() == 'Apache License'
+    assert 'Version 2.0, January 2004' in licence
     assert '<license>Apache-2.0</license>' in (ROOT / 'package.xml').read_text()

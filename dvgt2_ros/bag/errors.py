@@ -4,4 +4,4 @@
 
 
 class BagError(Exception):
-    """A dataset or bag could not be read, converted or written; the message names file and field."""
+    """A dataset or bag cannot be read, converted or written; the message names file and field."""

@@ -7,7 +7,8 @@ the same camera must sit at the same view index in every frame.
 """
 
 NUSCENES_CAMERAS = (
-    'CAM_FRONT', 'CAM_FRONT_RIGHT', 'CAM_FRONT_LEFT', 'CAM_BACK', 'CAM_BACK_RIGHT', 'CAM_BACK_LEFT',
+    'CAM_FRONT', 'CAM_FRONT_RIGHT', 'CAM_FRONT_LEFT',
+    'CAM_BACK', 'CAM_BACK_RIGHT', 'CAM_BACK_LEFT',
 )
 OPENSCENE_CAMERAS = (
     'CAM_F0', 'CAM_B0', 'CAM_L0', 'CAM_L1', 'CAM_L2', 'CAM_R0', 'CAM_R1', 'CAM_R2',
@@ -34,20 +35,20 @@ BASE_FRAME = 'base_link'
 
 
 def camera_frame_id(channel: str) -> str:
-    """Optical frame id of a camera channel (lower-case channel name, as nuscenes2mcap does)."""
+    """Return the optical frame id of a camera channel (lower-case name, as nuscenes2mcap)."""
     return channel.lower()
 
 
 def nuscenes_image_topic(channel: str) -> str:
-    """CompressedImage topic of a nuScenes camera (images are already rectified)."""
+    """Return the CompressedImage topic of a nuScenes camera (images are rectified)."""
     return f'/{channel.lower()}/image_rect/compressed'
 
 
 def openscene_image_topic(channel: str) -> str:
-    """CompressedImage topic of an OpenScene camera (images are distorted, hence image_raw)."""
+    """Return the CompressedImage topic of an OpenScene camera (distorted: image_raw)."""
     return f'/{channel.lower()}/image_raw/compressed'
 
 
 def camera_info_topic(channel: str) -> str:
-    """CameraInfo topic of a camera channel."""
+    """Return the CameraInfo topic of a camera channel."""
     return f'/{channel.lower()}/camera_info'

@@ -4,4 +4,4 @@
 
 
 class EvaluationError(Exception):
-    """Inputs to a metric or the evaluation command are inconsistent; the message names the value."""
+    """Inputs to a metric or to the evaluation command are inconsistent (the value is named)."""

@@ -13,9 +13,8 @@ from __future__ import annotations
 
 import math
 
-import torch
-
 from dvgt2_ros.model.config import DVGT2Config
+import torch
 
 
 def _attention(queries: int, keys: int, dim: int) -> float:
@@ -37,7 +36,7 @@ def _conv(out_pixels: int, c_in: int, c_out: int, kernel: int) -> float:
 
 
 def dpt_flops(config: DVGT2Config, height: int, width: int) -> float:
-    """FLOPs of the DPT head for one view."""
+    """Count the FLOPs of the DPT head for one view."""
     p = config.patch_size
     h, w = height // p, width // p
     feat = config.point_head.features
@@ -60,7 +59,7 @@ def dpt_flops(config: DVGT2Config, height: int, width: int) -> float:
 
 
 def decoder_flops(config: DVGT2Config, views: int, rows: int = 1) -> float:
-    """FLOPs of the diffusion decoder for `rows` decoded frames (all denoising steps)."""
+    """Count the FLOPs of the diffusion decoder for `rows` decoded frames (all steps)."""
     ego = config.ego_head
     d, a, f = ego.diffusion_dim, ego.num_anchors, config.future_frames
     hidden = int(d * ego.decoder_mlp_ratio)
@@ -84,7 +83,7 @@ def estimate_frame_flops(config: DVGT2Config, views: int, height: int, width: in
                          attended_frames: int = 4, recomputed_frames: int = 1,
                          ego_frames: int | None = None, decoded_frames: int = 1
                          ) -> dict[str, float]:
-    """FLOPs to produce one frame's outputs, per component.
+    """Count the FLOPs that produce one frame's outputs, per component.
 
     Args:
         config: the model.

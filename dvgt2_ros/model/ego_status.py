@@ -10,9 +10,8 @@ unknown); DVGT's nuScenes data uses (right, left, straight, unknown) with unknow
 
 from __future__ import annotations
 
-import numpy as np
-
 from dvgt2_ros.model.errors import ModelError
+import numpy as np
 
 COMMANDS = ('left', 'straight', 'right', 'unknown')
 COMMAND_ORDERS = {

@@ -22,17 +22,16 @@ from dataclasses import dataclass, field
 import time
 from typing import Sequence
 
-import numpy as np
-import torch
-
 from dvgt2_ros.model.cache import EgoTokenWindow, FrameRingCache, GrowingKVCache, StreamState
-from dvgt2_ros.model.dvgt2 import DIFF_KEYS, DVGT2
+from dvgt2_ros.model.dvgt2 import DVGT2
 from dvgt2_ros.model.errors import ModelError
-from dvgt2_ros.model.postprocess import (best_pose_encoding, pose_encoding_to_matrix,
-                                         pose_flu_to_rdf, pose_rdf_to_flu, points_flu_to_rdf,
-                                         points_rdf_to_flu, top_trajectories,
+from dvgt2_ros.model.postprocess import (best_pose_encoding, points_flu_to_rdf,
+                                         points_rdf_to_flu, pose_encoding_to_matrix,
+                                         pose_flu_to_rdf, pose_rdf_to_flu, top_trajectories,
                                          trajectory_flu_to_rdf, trajectory_rdf_to_flu)
 from dvgt2_ros.model.preprocess import padded_uint8, resize_image, stack_views
+import numpy as np
+import torch
 
 MODES = ('window', 'full_history', 'batch')
 NOISE = ('zero', 'random')
@@ -97,11 +96,14 @@ class Frame:
         stamp_ns: capture time (carried into the result).
         ego_status: [8] model-convention ego status (see model/ego_status.py), for checkpoints
             trained with it.
+        colors: with a preprocessed tensor, its uint8 pixels [V, H, W, 3] if the caller has
+            them (saves converting the tensor back).
     """
 
     images: Sequence[np.ndarray] | torch.Tensor
     stamp_ns: int | None = None
     ego_status: np.ndarray | None = None
+    colors: np.ndarray | None = None
 
 
 @dataclass
@@ -231,7 +233,7 @@ class DVGT2Stream:
                 reset, or ego status missing for a checkpoint that needs it.
         """
         marks = [('start', time.perf_counter())]
-        images, colors = self._prepare(frame.images)
+        images, colors = self._prepare(frame.images, frame.colors)
         marks.append(('preprocess', self._clock()))
         status = None
         if frame.ego_status is not None:
@@ -255,14 +257,18 @@ class DVGT2Stream:
         return result
 
     # ------------------------------------------------------------------------------------------
-    def _prepare(self, images) -> tuple[torch.Tensor, np.ndarray]:
+    def _prepare(self, images, colors: np.ndarray | None) -> tuple[torch.Tensor, np.ndarray]:
         if isinstance(images, torch.Tensor):
             if images.dim() != 4 or images.shape[1] != 3:
                 raise ModelError(f'a preprocessed frame must be [V, 3, H, W], got '
                                  f'{tuple(images.shape)!r}')
             tensor = images.float()
-            colors = (tensor.clamp(0, 1).permute(0, 2, 3, 1) * 255).round().to(
-                torch.uint8).cpu().numpy()
+            expected = (tensor.shape[0], tensor.shape[2], tensor.shape[3], 3)
+            if colors is None:
+                colors = (tensor.clamp(0, 1).permute(0, 2, 3, 1) * 255).round().to(
+                    torch.uint8).cpu().numpy()
+            elif colors.shape != expected:
+                raise ModelError(f'colors {colors.shape!r} do not match the frame {expected!r}')
         else:
             if len(images) == 0:
                 raise ModelError('a frame needs at least one view')
@@ -344,4 +350,3 @@ class DVGT2Stream:
             candidates=candidates, candidate_scores=torch.sigmoid(logits).cpu().numpy(),
             candidate_indices=indices.cpu().numpy(), pose_mode=int(poses_cls.argmax()),
             raw=raw_cpu)
-

@@ -2,11 +2,10 @@
 # SPDX-License-Identifier: Apache-2.0
 """The ring cache, the growing cache and the ego-token window on their own."""
 
-import pytest
-import torch
-
 from dvgt2_ros.model import ModelError
 from dvgt2_ros.model.cache import EgoTokenWindow, FrameRingCache, GrowingKVCache
+import pytest
+import torch
 
 LAYERS, ROWS, HEADS, TOKENS, DIM = 3, 2, 2, 5, 4
 
@@ -74,9 +73,9 @@ def test_reset_keeps_storage_and_forgets_frames():
 def test_layout_change_mid_stream_is_an_error():
     cache = FrameRingCache(LAYERS, window=2)
     write_frame(cache, 0)
+    wider = torch.zeros(ROWS, HEADS, TOKENS + 1, DIM)
     with pytest.raises(ModelError, match='reset'):
-        cache.hook(0)(torch.zeros(ROWS, HEADS, TOKENS + 1, DIM), torch.zeros(ROWS, HEADS,
-                                                                              TOKENS + 1, DIM))
+        cache.hook(0)(wider, wider)
 
 
 def test_storage_dtype_is_configurable():

@@ -4,10 +4,9 @@
 
 import json
 
-import pytest
-
 from dvgt2_ros.model import config_from_official, DVGT2Config, ModelError
 from dvgt2_ros.model.config import EncoderConfig
+import pytest
 
 TINY_OFFICIAL = {
     'DVGT2': {'patch_size': 16, 'embed_dim': 128, 'depth': 4, 'future_frame_window': 8,

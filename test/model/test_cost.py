@@ -2,20 +2,19 @@
 # SPDX-License-Identifier: Apache-2.0
 """The analytic FLOP count against torch's FlopCounterMode on real forward passes."""
 
-import pytest
-import torch
-from torch.utils.flop_counter import FlopCounterMode
-
 from dvgt2_ros.model import DVGT2Config
 from dvgt2_ros.model.cache import EgoTokenWindow, FrameRingCache, GrowingKVCache, StreamState
 from dvgt2_ros.model.cost import estimate_frame_flops
 from dvgt2_ros.model.weights import load_model
+import pytest
+import torch
+from torch.utils.flop_counter import FlopCounterMode
 
 VIEWS, HEIGHT, WIDTH = 2, 32, 64
 
 
 def sdpa_flops(query_shape, key_shape, *args, **kwargs):
-    """FlopCounterMode does not count the CPU flash-attention kernel; 4 * B * H * Nq * Nk * D."""
+    """Count 4 * B * H * Nq * Nk * D: FlopCounterMode misses the CPU flash-attention kernel."""
     batch, heads, queries, dim = query_shape
     return 4 * batch * heads * queries * key_shape[-2] * dim
 

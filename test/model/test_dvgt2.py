@@ -5,11 +5,10 @@
 import dataclasses
 import json
 
-import pytest
-import torch
-
 from dvgt2_ros.model import DVGT2, DVGT2Config
 from dvgt2_ros.model.weights import expected_shapes
+import pytest
+import torch
 
 # Counted from the official code (shared/docs/dvgt2_architecture.md section 1).
 OFFICIAL_PARAMETERS = 1_709_991_782

@@ -2,11 +2,10 @@
 # SPDX-License-Identifier: Apache-2.0
 """The ego-status vector."""
 
-import numpy as np
-import pytest
-
 from dvgt2_ros.model import ModelError
 from dvgt2_ros.model.ego_status import ego_status_vector
+import numpy as np
+import pytest
 
 
 def test_velocity_and_acceleration_go_to_rdf_times_scale():

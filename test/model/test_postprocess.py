@@ -4,14 +4,13 @@
 
 import math
 
-import numpy as np
-import torch
-
 from dvgt2_ros.model.postprocess import (accumulate_poses, best_pose_encoding,
                                          points_flu_to_rdf, points_in_first_frame,
                                          points_rdf_to_flu, pose_encoding_to_matrix,
                                          pose_flu_to_rdf, pose_rdf_to_flu, top_trajectories,
                                          trajectory_flu_to_rdf, trajectory_rdf_to_flu)
+import numpy as np
+import torch
 
 
 def test_quaternion_decoding_normalises_and_is_scalar_last():

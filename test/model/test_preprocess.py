@@ -2,13 +2,12 @@
 # SPDX-License-Identifier: Apache-2.0
 """Preprocessing rules of the official loader, on images made here."""
 
-import numpy as np
-from PIL import Image
-import pytest
-
 from dvgt2_ros.model import ModelError
 from dvgt2_ros.model.preprocess import (load_and_preprocess_images, padded_uint8,
                                         preprocess_frame, resize_image, target_size)
+import numpy as np
+from PIL import Image
+import pytest
 
 
 def smooth_image(height, width, seed=0, channels=3):
@@ -62,7 +61,8 @@ def test_file_loader_equals_decoded_frames(tmp_path):
     for t in (2, 10):
         (tmp_path / f'frame_{t}').mkdir()
         for name, image in images.items():
-            Image.fromarray(np.roll(image, t, axis=1)).save(tmp_path / f'frame_{t}' / f'{name}.png')
+            path = tmp_path / f'frame_{t}' / f'{name}.png'
+            Image.fromarray(np.roll(image, t, axis=1)).save(path)
     loaded = load_and_preprocess_images(tmp_path)
     assert loaded.shape == (1, 2, 2, 3, 288, 512)
     for i, t in enumerate((2, 10)):          # numeric frame order, alphabetical views

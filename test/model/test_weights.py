@@ -4,12 +4,11 @@
 
 import dataclasses
 
+from dvgt2_ros.model import DVGT2Config, ModelError
+from dvgt2_ros.model.weights import EGO_STATUS_KEY, load_model, read_state_dict
 import pytest
 from safetensors.torch import save_file
 import torch
-
-from dvgt2_ros.model import DVGT2Config, ModelError
-from dvgt2_ros.model.weights import EGO_STATUS_KEY, load_model, read_state_dict
 
 
 @pytest.fixture(scope='module')

@@ -1,0 +1,83 @@
+# Copyright 2026 The dvgt2_ros Authors
+# SPDX-License-Identifier: Apache-2.0
+"""dvgt2_echo: print the node's trajectory and ego motion as they arrive.
+
+`ros2 topic echo` is not installable in a pip-only environment; this prints the same
+information more readably and exits after --count trajectories (or on --timeout):
+
+    dvgt2_echo --count 5
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Path
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+
+def yaw_of(q) -> float:
+    """Yaw (rad) of a geometry_msgs/Quaternion."""
+    return math.atan2(2 * (q.w * q.z + q.x * q.y), 1 - 2 * (q.y * q.y + q.z * q.z))
+
+
+class Echo(Node):
+    """Subscribes to <ns>/trajectory and <ns>/ego_motion and prints them."""
+
+    def __init__(self, namespace: str):
+        super().__init__('dvgt2_echo')
+        qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        self.count = 0
+        self.create_subscription(Path, f'{namespace}/trajectory', self._on_path, qos)
+        self.create_subscription(PoseStamped, f'{namespace}/ego_motion', self._on_motion, qos)
+
+    def _on_motion(self, msg: PoseStamped) -> None:
+        p = msg.pose.position
+        print(f'{msg.header.stamp.sec}.{msg.header.stamp.nanosec:09d} ego_motion '
+              f'dx={p.x:+.2f} dy={p.y:+.2f} dz={p.z:+.2f} m '
+              f'dyaw={math.degrees(yaw_of(msg.pose.orientation)):+.1f} deg', flush=True)
+
+    def _on_path(self, msg: Path) -> None:
+        self.count += 1
+        points = ' '.join(f'({ps.pose.position.x:+.1f},{ps.pose.position.y:+.1f})'
+                          for ps in msg.poses)
+        print(f'{msg.header.stamp.sec}.{msg.header.stamp.nanosec:09d} trajectory '
+              f'[{msg.header.frame_id}] {len(msg.poses)} poses x,y m: {points}', flush=True)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point; returns 0 once --count trajectories arrived, 1 on timeout."""
+    parser = argparse.ArgumentParser(prog='dvgt2_echo', description=__doc__.split('\n\n')[0])
+    parser.add_argument('--namespace', default='/dvgt2', help='node namespace (default /dvgt2)')
+    parser.add_argument('--count', type=int, default=0,
+                        help='exit after this many trajectories (0: run until Ctrl-C)')
+    parser.add_argument('--timeout', type=float, default=0.0,
+                        help='give up after this many seconds (0: never)')
+    args, ros_args = parser.parse_known_args(argv)
+    rclpy.init(args=ros_args)
+    node = Echo(args.namespace)
+    start = time.monotonic()
+    try:
+        while rclpy.ok() and (args.count <= 0 or node.count < args.count):
+            rclpy.spin_once(node, timeout_sec=0.2)
+            if args.timeout and time.monotonic() - start > args.timeout:
+                print(f'dvgt2_echo: timeout after {args.timeout} s with {node.count} '
+                      'trajectories', file=sys.stderr)
+                return 1
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,7 @@
+# Copyright 2026 The dvgt2_ros Authors
+# SPDX-License-Identifier: Apache-2.0
+"""The one exception type of the runtime package."""
+
+
+class RuntimeInputError(Exception):
+    """A camera message or setting cannot be used; the message names the topic and the value."""

@@ -1,0 +1,339 @@
+# Copyright 2026 The dvgt2_ros Authors
+# SPDX-License-Identifier: Apache-2.0
+"""Camera messages in, model results out: the code the node and the offline runner share.
+
+Producer side (cheap, thread-safe, called from subscription callbacks or a bag loop):
+    add_image(index, stamp_ns, payload) -> SyncedSet | None
+        approximate-time sync over the cameras, then stamp-based sampling at model_rate_hz;
+        detects time jumping backwards (a looping bag) and gaps in the input, which schedule a
+        stream reset.
+Consumer side (one worker):
+    process(synced) -> PipelineResult
+        decode + resize every view in a thread pool, run the stream, build the point cloud.
+
+The node puts accepted sets into a LatestSlot (keep-latest: a set not yet picked up is
+replaced and counted as dropped); the runner processes every accepted set in order.
+"""
+
+from __future__ import annotations
+
+from concurrent.futures import ThreadPoolExecutor
+import dataclasses
+from dataclasses import dataclass, field
+import threading
+import time
+from typing import Generic, Sequence, TypeVar
+
+from dvgt2_ros.model.ego_status import COMMAND_ORDERS, COMMANDS, ego_status_vector
+from dvgt2_ros.model.errors import ModelError
+from dvgt2_ros.model.preprocess import resize_image, stack_views
+from dvgt2_ros.model.stream import DVGT2Stream, Frame, FrameResult
+from dvgt2_ros.runtime.clouds import build_cloud, CloudFilter
+from dvgt2_ros.runtime.errors import RuntimeInputError
+from dvgt2_ros.runtime.images import CompressedImage, decode, RawImage
+from dvgt2_ros.runtime.sync import ApproximateTimeSync, RateSampler, SyncedSet
+import numpy as np
+
+NS = 1_000_000_000
+Item = TypeVar('Item')
+
+
+@dataclass(frozen=True)
+class PipelineOptions:
+    """Synchronisation, sampling, reset and output settings.
+
+    Args:
+        sync_slop_s: largest spread of camera stamps in one set.
+        sync_queue_size: messages kept per camera while waiting for a match.
+        model_rate_hz: sets per second of header time fed to the model (<= 0: all).
+        max_gap_s: reset the stream when accepted sets are further apart than this.
+        backwards_jump_s: a stamp older than the newest seen by more than this is a time jump
+            (e.g. a looping bag): queues are cleared and the stream is reset.
+        cloud_filter: stride / confidence / range of the published cloud.
+        decode_threads: decoder threads (JPEG decoding and resizing release the GIL).
+        command_order: one-hot order of the driving command for ego-status checkpoints.
+    """
+
+    sync_slop_s: float = 0.1
+    sync_queue_size: int = 10
+    model_rate_hz: float = 2.0
+    max_gap_s: float = 2.0
+    backwards_jump_s: float = 1.0
+    cloud_filter: CloudFilter = field(default_factory=CloudFilter)
+    decode_threads: int = 2
+    command_order: str = 'navsim'
+
+    def __post_init__(self):
+        """Reject impossible values, naming them."""
+        if not self.sync_slop_s >= 0:
+            raise RuntimeInputError(f'sync_slop must be >= 0 s, got {self.sync_slop_s!r}')
+        if not self.max_gap_s > 0:
+            raise RuntimeInputError(f'max_gap must be > 0 s, got {self.max_gap_s!r}')
+        if not self.backwards_jump_s >= 0:
+            raise RuntimeInputError(f'backwards_jump must be >= 0 s, got '
+                                    f'{self.backwards_jump_s!r}')
+        if self.decode_threads < 1:
+            raise RuntimeInputError(f'decode_threads must be >= 1, got {self.decode_threads!r}')
+        if self.command_order not in COMMAND_ORDERS:
+            raise RuntimeInputError(f'command_order must be one of {sorted(COMMAND_ORDERS)!r},'
+                                    f' got {self.command_order!r}')
+
+
+@dataclass
+class PipelineResult:
+    """One processed frame."""
+
+    synced: SyncedSet
+    frame: FrameResult
+    cloud: np.ndarray
+    reset_reason: str | None
+    timings_ms: dict[str, float]
+    warnings: list[str]
+
+
+@dataclass
+class EgoInputs:
+    """Latest ego motion and command, and where the acceleration came from."""
+
+    stamp_ns: int | None = None
+    velocity_xy: tuple[float, float] = (0.0, 0.0)
+    acceleration_xy: tuple[float, float] = (0.0, 0.0)
+    acceleration_source: str = 'none'
+    command: str = 'unknown'
+
+
+class LatestSlot(Generic[Item]):
+    """A one-item mailbox: put() replaces what was not yet taken (counted), get() waits."""
+
+    def __init__(self):
+        self._item: Item | None = None
+        self._condition = threading.Condition()
+        self._closed = False
+        self.replaced = 0
+
+    def put(self, item: Item) -> bool:
+        """Store item; return True when an untaken item was dropped for it."""
+        with self._condition:
+            dropped = self._item is not None
+            self.replaced += dropped
+            self._item = item
+            self._condition.notify()
+            return dropped
+
+    def get(self, timeout: float | None = None) -> Item | None:
+        """Take the newest item; None on timeout or after close()."""
+        with self._condition:
+            self._condition.wait_for(lambda: self._item is not None or self._closed, timeout)
+            item, self._item = self._item, None
+            return item
+
+    def close(self) -> None:
+        """Wake every waiter; later gets return None at once."""
+        with self._condition:
+            self._closed = True
+            self._condition.notify_all()
+
+
+class FramePipeline:
+    """Sync, sampling, decoding, the stream and the cloud for one camera rig.
+
+    Args:
+        stream: the model session (its options decide resize backend and preprocess mode).
+        cameras: names of the inputs in view order (used in messages).
+        options: see PipelineOptions.
+    """
+
+    def __init__(self, stream: DVGT2Stream, cameras: Sequence[str],
+                 options: PipelineOptions | None = None):
+        if not cameras:
+            raise RuntimeInputError('at least one camera is needed')
+        self.stream = stream
+        self.cameras = list(cameras)
+        self.options = options or PipelineOptions()
+        self.sync = ApproximateTimeSync(len(cameras), int(self.options.sync_slop_s * NS),
+                                        self.options.sync_queue_size)
+        self.sampler = RateSampler(self.options.model_rate_hz)
+        self.ego = EgoInputs()
+        self.needs_ego_status = stream.model.config.ego_head.enable_ego_status
+        self._lock = threading.Lock()
+        self._pool = ThreadPoolExecutor(self.options.decode_threads,
+                                        thread_name_prefix='dvgt2-decode')
+        self._pending_reset: str | None = None
+        self._newest_stamp: list[int | None] = [None] * len(cameras)
+        self._last_accepted_ns: int | None = None
+        self._input_sizes: list[tuple[int, int]] | None = None
+        self.last_receipt: list[float | None] = [None] * len(cameras)
+        self.resets = 0
+        self.reset_reasons: list[str] = []
+        self.frames_processed = 0
+        self.frames_rejected = 0
+
+    # -- producer side ---------------------------------------------------------------------------
+    def add_image(self, index: int, stamp_ns: int, payload: RawImage | CompressedImage
+                  ) -> SyncedSet | None:
+        """Queue one camera message; return a set when this one completes an accepted set."""
+        with self._lock:
+            self.last_receipt[index] = time.monotonic()
+            newest = self._newest_stamp[index]
+            jump = self.options.backwards_jump_s * NS
+            if newest is not None and stamp_ns < newest - jump:
+                self._schedule_reset(
+                    f'time jumped backwards by {(newest - stamp_ns) / NS:.3f} s on '
+                    f'{self.cameras[index]!r}')
+                self.sync.clear()
+                self.sampler.reset()
+                self._newest_stamp = [None] * len(self.cameras)
+                self._last_accepted_ns = None
+                newest = None
+            self._newest_stamp[index] = stamp_ns if newest is None else max(newest, stamp_ns)
+            accepted = None
+            for synced in self.sync.add(index, stamp_ns, payload):
+                if not self.sampler.accept(synced.stamp_ns):
+                    continue
+                last = self._last_accepted_ns
+                if last is not None and synced.stamp_ns - last > self.options.max_gap_s * NS:
+                    self._schedule_reset(f'gap of {(synced.stamp_ns - last) / NS:.3f} s between '
+                                         f'frames exceeds max_gap {self.options.max_gap_s} s')
+                self._last_accepted_ns = synced.stamp_ns
+                accepted = synced
+            return accepted
+
+    def update_odometry(self, stamp_ns: int, velocity_xy: tuple[float, float]) -> None:
+        """Ego velocity (forward, left) m/s in base_link; differentiated when no accel topic."""
+        with self._lock:
+            ego = self.ego
+            if ego.acceleration_source != 'topic' and ego.stamp_ns is not None and (
+                    stamp_ns > ego.stamp_ns):
+                dt = (stamp_ns - ego.stamp_ns) / NS
+                ego.acceleration_xy = ((velocity_xy[0] - ego.velocity_xy[0]) / dt,
+                                       (velocity_xy[1] - ego.velocity_xy[1]) / dt)
+                ego.acceleration_source = 'finite_difference'
+            ego.stamp_ns, ego.velocity_xy = stamp_ns, velocity_xy
+
+    def update_acceleration(self, acceleration_xy: tuple[float, float]) -> None:
+        """Ego acceleration (forward, left) m/s^2 in base_link from a dedicated topic."""
+        with self._lock:
+            self.ego.acceleration_xy = acceleration_xy
+            self.ego.acceleration_source = 'topic'
+
+    def update_command(self, command: int | str) -> None:
+        """Driving command: NAVSIM index 0..3 or a name in COMMANDS."""
+        if isinstance(command, (int, np.integer)):
+            if not 0 <= int(command) < len(COMMANDS):
+                raise RuntimeInputError(f'driving command {command!r} outside 0..3 '
+                                        '(left, straight, right, unknown)')
+            command = COMMANDS[int(command)]
+        if command not in COMMANDS:
+            raise RuntimeInputError(f'driving command {command!r} is not one of {COMMANDS!r}')
+        with self._lock:
+            self.ego.command = command
+
+    def set_cloud_filter(self, cloud_filter: CloudFilter) -> None:
+        """Change the published cloud's stride / confidence / range from the next frame."""
+        with self._lock:
+            self.options = dataclasses.replace(self.options, cloud_filter=cloud_filter)
+
+    def set_sync_slop(self, slop_s: float) -> None:
+        """Change the sync tolerance (queued messages are kept)."""
+        if not slop_s >= 0:
+            raise RuntimeInputError(f'sync_slop must be >= 0 s, got {slop_s!r}')
+        with self._lock:
+            self.options = dataclasses.replace(self.options, sync_slop_s=slop_s)
+            self.sync.slop_ns = int(slop_s * NS)
+
+    def request_reset(self, reason: str) -> None:
+        """Reset the stream before the next processed frame."""
+        with self._lock:
+            self._schedule_reset(reason)
+
+    def _schedule_reset(self, reason: str) -> None:
+        self._pending_reset = reason if self._pending_reset is None else (
+            f'{self._pending_reset}; {reason}')
+
+    # -- consumer side -------------------------------------------------------------------------
+    def process(self, synced: SyncedSet) -> PipelineResult:
+        """Decode, run the model and build the cloud for one accepted set.
+
+        Raises:
+            RuntimeInputError: a view cannot be decoded (the frame is skipped, the stream is
+                not advanced, `frames_rejected` counts it).
+        """
+        start = time.perf_counter()
+        warnings: list[str] = []
+        futures = [self._pool.submit(self._decode_view, i, payload)
+                   for i, payload in enumerate(synced.items)]
+        views, errors = [], []
+        for future in futures:
+            try:
+                views.append(future.result())
+            except (RuntimeInputError, ModelError) as exc:
+                errors.append(str(exc))
+        if errors:
+            self.frames_rejected += 1
+            raise RuntimeInputError('; '.join(errors))
+        sizes = [shape for shape, _ in views]
+        resized = [image for _, image in views]
+        if len(set(sizes)) > 1:
+            warnings.append('cameras deliver different image sizes '
+                            + ', '.join(f'{name}={w}x{h}' for name, (h, w)
+                                        in zip(self.cameras, sizes))
+                            + '; views are padded with white like the official loader')
+        with self._lock:
+            reason, self._pending_reset = self._pending_reset, None
+            if self._input_sizes is not None and sizes != self._input_sizes:
+                reason = '; '.join(r for r in (reason, f'image size changed from '
+                                               f'{self._input_sizes!r} to {sizes!r}') if r)
+            self._input_sizes = sizes
+            status = self._ego_status(warnings)
+        if reason is not None:
+            self.stream.reset()
+            self.resets += 1
+            self.reset_reasons.append(reason)
+        decoded = time.perf_counter()
+        tensor = stack_views(resized, self.stream.options.preprocess_mode)
+        colors = np.stack(resized) if len(set(sizes)) == 1 else None
+        result = self.stream.step(Frame(images=tensor, stamp_ns=synced.stamp_ns,
+                                        ego_status=status, colors=colors))
+        stepped = time.perf_counter()
+        cloud = build_cloud(result.points, result.confidence, result.colors,
+                            self.options.cloud_filter)
+        done = time.perf_counter()
+        self.frames_processed += 1
+        timings = {'decode': 1000 * (decoded - start), **result.timings_ms,
+                   'cloud': 1000 * (done - stepped)}
+        timings['pipeline_total'] = 1000 * (done - start)
+        return PipelineResult(synced=synced, frame=result, cloud=cloud, reset_reason=reason,
+                              timings_ms=timings, warnings=warnings)
+
+    def _decode_view(self, index: int, payload) -> tuple[tuple[int, int], np.ndarray]:
+        source = f'camera {index} ({self.cameras[index]})'
+        image = decode(payload, source)
+        options = self.stream.options
+        try:
+            resized = resize_image(image, options.preprocess_mode, options.resize_backend)
+        except ModelError as exc:
+            raise RuntimeInputError(f'{source}: {exc}') from None
+        return image.shape[:2], resized
+
+    def _ego_status(self, warnings: list[str]) -> np.ndarray | None:
+        if not self.needs_ego_status:
+            return None
+        ego = self.ego
+        if ego.stamp_ns is None:
+            warnings.append('the checkpoint uses ego status but no odometry has arrived; '
+                            'using zero velocity and acceleration')
+        if ego.command == 'unknown':
+            warnings.append('no driving command received; using "unknown"')
+        return ego_status_vector(ego.velocity_xy, ego.acceleration_xy, ego.command,
+                                 self.options.command_order,
+                                 self.stream.model.config.gt_scale_factor)
+
+    # -- state -----------------------------------------------------------------------------------
+    def camera_silence_s(self) -> list[float | None]:
+        """Seconds since each camera last delivered a message (None: never)."""
+        now = time.monotonic()
+        return [None if t is None else now - t for t in self.last_receipt]
+
+    def close(self) -> None:
+        """Stop the decoder threads."""
+        self._pool.shutdown(wait=True, cancel_futures=True)

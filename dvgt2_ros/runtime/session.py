@@ -1,0 +1,108 @@
+# Copyright 2026 The dvgt2_ros Authors
+# SPDX-License-Identifier: Apache-2.0
+"""Settings -> loaded model, stream and pipeline.
+
+The one place both the node and the runner build them, so that a bag run computes exactly what
+a live run computes.
+"""
+
+from __future__ import annotations
+
+import time
+
+from dvgt2_ros.model.config import config_from_official, DVGT2Config
+from dvgt2_ros.model.stream import DVGT2Stream, Frame, StreamOptions
+from dvgt2_ros.model.weights import load_model
+from dvgt2_ros.runtime.clouds import CloudFilter
+from dvgt2_ros.runtime.errors import RuntimeInputError
+from dvgt2_ros.runtime.pipeline import FramePipeline, PipelineOptions
+from dvgt2_ros.runtime.settings import Settings
+import torch
+
+#: The model input of a 16:9 camera (1600x900, 1920x1080): what the warm-up frame uses.
+WARMUP_HW = (288, 512)
+
+
+def resolve_device(device: str) -> str:
+    """'auto' -> 'cuda' when available, else 'cpu'; other values are checked."""
+    if device == 'auto':
+        return 'cuda' if torch.cuda.is_available() else 'cpu'
+    if device.startswith('cuda') and not torch.cuda.is_available():
+        raise RuntimeInputError(f'device {device!r} requested but CUDA is not available here')
+    return device
+
+
+def resolve_dtype(dtype: str, device: str) -> str:
+    """Map 'auto' to bfloat16 on CUDA with compute capability >= 8 (official demo), else fp32."""
+    if dtype != 'auto':
+        return dtype
+    if device.startswith('cuda') and torch.cuda.get_device_capability(device)[0] >= 8:
+        return 'bfloat16'
+    return 'float32'
+
+
+class Session:
+    """The model, its stream and the camera pipeline built from Settings.
+
+    Args:
+        settings: validated settings (node parameters or the runner's YAML).
+        camera_names: names used in messages (default: the camera topics).
+    """
+
+    def __init__(self, settings: Settings, camera_names: list[str] | None = None):
+        self.settings = settings
+        self.untrained = not settings.checkpoint
+        if settings.config_json:
+            config = config_from_official(settings.config_json)
+        elif self.untrained:
+            config = DVGT2Config.preset('tiny')
+        else:
+            config = DVGT2Config.preset(settings.preset)
+        self.device = resolve_device(settings.device)
+        self.dtype = resolve_dtype(settings.dtype, self.device)
+        start = time.perf_counter()
+        self.model = load_model(config, settings.checkpoint or None, self.device,
+                                seed=settings.seed)
+        self.load_seconds = time.perf_counter() - start
+        self.config = self.model.config
+        self.parameters = sum(p.numel() for p in self.model.parameters())
+        self.needs_ego_status = self.config.ego_head.enable_ego_status
+        self.stream = DVGT2Stream(self.model, StreamOptions(
+            window=settings.window, noise=settings.noise, seed=settings.seed,
+            device=self.device, dtype=self.dtype, top_k=settings.top_k,
+            resize_backend=settings.resize_backend))
+        self.pipeline = FramePipeline(
+            self.stream, camera_names or list(settings.camera_topics), PipelineOptions(
+                sync_slop_s=settings.sync_slop, sync_queue_size=settings.sync_queue_size,
+                model_rate_hz=settings.model_rate_hz, max_gap_s=settings.max_gap,
+                backwards_jump_s=settings.backwards_jump,
+                cloud_filter=CloudFilter(settings.points_stride, settings.points_min_conf,
+                                         settings.points_max_range),
+                decode_threads=settings.decode_threads, command_order=settings.command_order))
+
+    def describe(self) -> str:
+        """One line for the start-up log."""
+        source = self.settings.checkpoint or 'random weights (UNTRAINED)'
+        return (f'preset {self.config.name!r}, {self.parameters:,} parameters from {source} '
+                f'(loaded in {self.load_seconds:.1f} s), device {self.device}, dtype '
+                f'{self.dtype}, window {self.settings.window}, '
+                f'{len(self.settings.camera_topics)} cameras')
+
+    def warm_up(self, views: int | None = None) -> float:
+        """Run one frame of grey images (then reset); return its milliseconds."""
+        views = views or len(self.settings.camera_topics)
+        images = torch.full((views, 3, *WARMUP_HW), 0.5)
+        start = time.perf_counter()
+        status = None
+        if self.needs_ego_status:
+            status = torch.zeros(self.config.ego_head.ego_status_dim).numpy()
+        self.stream.step(Frame(images=images, ego_status=status))
+        self.stream.reset()
+        return 1000.0 * (time.perf_counter() - start)
+
+    def close(self) -> None:
+        """Release the decoder threads and the model (and cached accelerator memory)."""
+        self.pipeline.close()
+        del self.stream, self.model
+        if self.device.startswith('cuda'):
+            torch.cuda.empty_cache()

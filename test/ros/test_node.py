@@ -1,0 +1,230 @@
+# Copyright 2026 The dvgt2_ros Authors
+# SPDX-License-Identifier: Apache-2.0
+"""dvgt2_node with real rclpy: synthetic cameras in, every output checked against the library."""
+
+import io
+
+from diagnostic_msgs.msg import DiagnosticArray
+from dvgt2_ros.ros import messages
+from dvgt2_ros.ros.dvgt2_node import Dvgt2Node
+from dvgt2_ros.runtime import RuntimeInputError
+from dvgt2_ros.runtime.clouds import CLOUD_FIELDS
+from dvgt2_ros.runtime.images import CompressedImage as CompressedPayload
+from dvgt2_ros.runtime.images import RawImage as RawPayload
+from dvgt2_ros.runtime.session import Session
+from dvgt2_ros.runtime.sync import SyncedSet
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Odometry, Path
+import numpy as np
+from PIL import Image as PILImage
+import pytest
+from rclpy.exceptions import InvalidParameterValueException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import CompressedImage, Image, PointCloud2
+from visualization_msgs.msg import MarkerArray
+
+NS = 1_000_000_000
+OUTPUTS = {'points': PointCloud2, 'ego_motion': PoseStamped, 'odom': Odometry,
+           'trajectory': Path, 'trajectory_candidates': MarkerArray}
+
+
+def jpeg_bytes(rng, width=96, height=54):
+    buffer = io.BytesIO()
+    PILImage.fromarray(rng.integers(0, 255, (height, width, 3), np.uint8)).save(buffer, 'JPEG')
+    return buffer.getvalue()
+
+
+class Rig(Node):
+    """Publishes N cameras and records every output of the node."""
+
+    def __init__(self, context, prefix, count, transport):
+        super().__init__(f'rig_{prefix.strip("/")}', context=context)
+        self.topics = [f'{prefix}/cam_{i}/image' + ('/compressed' if transport == 'compressed'
+                                                     else '') for i in range(count)]
+        kind = CompressedImage if transport == 'compressed' else Image
+        reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        self.pubs = [self.create_publisher(kind, t, reliable) for t in self.topics]
+        self.received = {name: [] for name in OUTPUTS}
+        self.diagnostics = []
+        for name, kind in OUTPUTS.items():
+            self.create_subscription(kind, f'/dvgt2/{name}',
+                                     lambda msg, n=name: self.received[n].append(msg), reliable)
+        self.create_subscription(DiagnosticArray, '/diagnostics', self.diagnostics.append, 10)
+
+    def stamps(self, name):
+        return [messages.to_ns(m.header.stamp) for m in self.received[name]]
+
+
+def make_node(spinner, rig, transport, **overrides):
+    params = {'camera_topics': rig.topics, 'camera_transports': [transport] * len(rig.topics),
+              'device': 'cpu', 'warmup': False, 'model_rate_hz': 0.0, 'seed': 3,
+              'points_stride': 8, 'camera_timeout': 0.5, **overrides}
+    node = Dvgt2Node(context=spinner.context, parameter_overrides=[
+        Parameter(k, value=v) for k, v in params.items()])
+    return spinner.add(node)
+
+
+@pytest.fixture
+def rig_factory(spinner, waiter):
+    made = []
+
+    def make(prefix, count, transport, **overrides):
+        rig = spinner.add(Rig(spinner.context, prefix, count, transport))
+        node = make_node(spinner, rig, transport, **overrides)
+        assert waiter(lambda: all(p.get_subscription_count() for p in rig.pubs), 10)
+        assert waiter(lambda: all(node.count_subscribers(f'/dvgt2/{n}') for n in OUTPUTS), 10)
+        made.extend([node, rig])
+        return rig, node
+
+    yield make
+    for node in made:
+        spinner.remove(node)
+
+
+def payload_messages(rig, transport, stamp_ns, rng, corrupt=None, skip=()):
+    """One frame of camera messages (and the payloads the library would see)."""
+    msgs, payloads = [], []
+    for i, _ in enumerate(rig.topics):
+        stamp = stamp_ns + 3_000_000 * i          # cameras 3 ms apart
+        if transport == 'compressed':
+            data = jpeg_bytes(rng)
+            if i == corrupt:
+                data = data[:len(data) // 3]
+            msg = CompressedImage(format='jpeg', data=data)
+            payloads.append(CompressedPayload('jpeg', data))
+        else:
+            pixels = rng.integers(0, 255, (54, 96, 3), np.uint8)
+            step = 96 * 3 + 8                     # padded rows
+            rows = np.zeros((54, step), np.uint8)
+            rows[:, :96 * 3] = (pixels[..., ::-1] if i % 2 else pixels).reshape(54, -1)
+            encoding = 'bgr8' if i % 2 else 'rgb8'
+            msg = Image(height=54, width=96, encoding=encoding, step=step, data=rows.tobytes())
+            payloads.append(RawPayload(encoding, 54, 96, step, rows.tobytes()))
+        msg.header.stamp = messages.to_time(stamp)
+        msg.header.frame_id = f'cam_{i}'
+        msgs.append(msg)
+    for i, (pub, msg) in enumerate(zip(rig.pubs, msgs)):
+        if i not in skip:
+            pub.publish(msg)
+    return SyncedSet(stamp_ns=stamp_ns, stamps_ns=[messages.to_ns(m.header.stamp) for m in msgs],
+                     items=payloads)
+
+
+def check_outputs(rig, node, reference, expected_sets, waiter, first_index=0):
+    """Every output message of every frame against the library's result."""
+    assert waiter(lambda: len(rig.received['trajectory']) >= len(expected_sets), 60)
+    assert waiter(lambda: all(len(v) >= len(expected_sets) for v in rig.received.values()), 10)
+    for k, synced in enumerate(expected_sets):
+        expected = reference.pipeline.process(synced)
+        stamp = synced.stamp_ns
+        cloud, path = rig.received['points'][k], rig.received['trajectory'][k]
+        motion, odom = rig.received['ego_motion'][k], rig.received['odom'][k]
+        markers = rig.received['trajectory_candidates'][k]
+        for msg in (cloud, path, motion, odom):
+            assert messages.to_ns(msg.header.stamp) == stamp
+        assert cloud.header.frame_id == path.header.frame_id == motion.header.frame_id == (
+            'base_link')
+        assert odom.header.frame_id == 'odom' and odom.child_frame_id == 'base_link'
+        assert [(f.name, f.offset, f.datatype, f.count) for f in cloud.fields] == list(
+            CLOUD_FIELDS)
+        assert cloud.point_step == 24 and cloud.height == 1
+        assert cloud.width == len(expected.cloud) > 0
+        assert cloud.row_step == 24 * cloud.width and len(cloud.data) == cloud.row_step
+        assert bytes(cloud.data) == expected.cloud.tobytes()
+        assert len(path.poses) == 8
+        assert [messages.to_ns(p.header.stamp) - stamp for p in path.poses] == [
+            (i + 1) * NS // 2 for i in range(8)]
+        got = np.array([[p.pose.position.x, p.pose.position.y] for p in path.poses])
+        np.testing.assert_allclose(got, expected.frame.trajectory[:, :2], atol=1e-5)
+        np.testing.assert_allclose([motion.pose.position.x, motion.pose.position.y,
+                                    motion.pose.position.z], expected.frame.motion[:3, 3],
+                                   atol=1e-5)
+        np.testing.assert_allclose([odom.pose.pose.position.x, odom.pose.pose.position.y],
+                                   expected.frame.pose[:2, 3], atol=1e-5)
+        assert [m.id for m in markers.markers[1:]] == [0, 1, 2]
+        assert markers.markers[1].text.startswith('rank=0 score=')
+        assert expected.frame.index == first_index + k
+    return expected
+
+
+def test_six_compressed_cameras_every_output(rig_factory, waiter):
+    rig, node = rig_factory('/six', 6, 'compressed')
+    reference = Session(node.settings)
+    rng = np.random.default_rng(0)
+    sets = []
+    for k in range(3):
+        sets.append(payload_messages(rig, 'compressed', (100 + k) * NS // 2, rng))
+        assert waiter(lambda: len(rig.received['trajectory']) > k, 60)
+    check_outputs(rig, node, reference, sets, waiter)
+    assert waiter(lambda: any(d.status[0].name == 'dvgt2: pipeline' for d in rig.diagnostics), 5)
+    values = {kv.key: kv.value for kv in rig.diagnostics[-1].status[0].values}
+    assert values['device'] == 'cpu' and values['frames_published'] == '3'
+    assert 'latency_ms.model' in values and 'UNTRAINED' in rig.diagnostics[-1].status[0].message
+
+
+def test_eight_raw_cameras_with_row_padding(rig_factory, waiter):
+    rig, node = rig_factory('/eight', 8, 'raw')
+    reference = Session(node.settings)
+    rng = np.random.default_rng(1)
+    sets = []
+    for k in range(2):
+        sets.append(payload_messages(rig, 'raw', (200 + k) * NS // 2, rng))
+        assert waiter(lambda: len(rig.received['trajectory']) > k, 60)
+    check_outputs(rig, node, reference, sets, waiter)
+
+
+def test_camera_dropout_corrupt_image_and_time_jump(rig_factory, waiter):
+    rig, node = rig_factory('/faults', 3, 'compressed')
+    reference = Session(node.settings)
+    rng = np.random.default_rng(2)
+    good = payload_messages(rig, 'compressed', 50 * NS, rng)
+    assert waiter(lambda: len(rig.received['trajectory']) == 1, 60)
+    # camera 2 drops out for one frame: no set, no output, and a silence warning
+    payload_messages(rig, 'compressed', 50 * NS + NS // 2, rng, skip=(2,))
+    # a corrupt JPEG on camera 1: the frame is rejected, nothing is published
+    payload_messages(rig, 'compressed', 51 * NS, rng, corrupt=1)
+    assert waiter(lambda: node.stats['decode_errors'] == 1, 30)
+    assert len(rig.received['trajectory']) == 1
+    # time jumps back 40 s (a looping bag): the stream restarts at frame index 0
+    after_jump = payload_messages(rig, 'compressed', 10 * NS, rng)
+    assert waiter(lambda: len(rig.received['trajectory']) == 2, 60)
+    assert node.pipeline.resets == 1
+    assert 'time jumped backwards' in node.pipeline.reset_reasons[0]
+    motion = rig.received['ego_motion'][1].pose
+    assert (motion.position.x, motion.position.y, motion.orientation.w) == (0.0, 0.0, 1.0)
+    check_outputs(rig, node, reference, [good], waiter)
+    rig.received = {k: v[1:] for k, v in rig.received.items()}
+    reference.stream.reset()
+    check_outputs(rig, node, reference, [after_jump], waiter)
+    values = {}
+    assert waiter(lambda: bool(values.update({kv.key: kv.value for kv in rig.diagnostics[-1]
+                                              .status[0].values}) or True) and
+                  values.get('frames_rejected_input') == '1', 5)
+    assert values['stream_resets'] == '1'
+    assert waiter(lambda: 'no images from' in rig.diagnostics[-1].status[0].message, 5)
+
+
+def test_parameters_are_validated_at_set_time(rig_factory):
+    _, node = rig_factory('/params', 1, 'compressed')
+    result = node.set_parameters([Parameter('points_stride', value=2)])[0]
+    assert result.successful and node.pipeline.options.cloud_filter.stride == 2
+    result = node.set_parameters([Parameter('points_stride', value=0)])[0]
+    assert not result.successful and node.pipeline.options.cloud_filter.stride == 2
+    result = node.set_parameters([Parameter('window', value=8)])[0]
+    assert not result.successful and 'read-only' in result.reason
+    result = node.set_parameters([Parameter('sync_slop', value=0.25)])[0]
+    assert result.successful and node.pipeline.sync.slop_ns == 250_000_000
+
+
+def test_invalid_parameters_are_rejected_at_start(spinner):
+    with pytest.raises(RuntimeInputError, match="'gpu'"):
+        Dvgt2Node(context=spinner.context, parameter_overrides=[
+            Parameter('device', value='gpu'), Parameter('camera_topics', value=['a', 'b'])])
+    with pytest.raises(RuntimeInputError, match=r"camera_transports .*\['jpeg'\]"):
+        Dvgt2Node(context=spinner.context, parameter_overrides=[
+            Parameter('camera_topics', value=['a']), Parameter('camera_transports',
+                                                               value=['jpeg'])])
+    with pytest.raises(InvalidParameterValueException, match='window'):
+        Dvgt2Node(context=spinner.context, parameter_overrides=[Parameter('window', value=0)])

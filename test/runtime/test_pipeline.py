@@ -1,0 +1,135 @@
+# Copyright 2026 The dvgt2_ros Authors
+# SPDX-License-Identifier: Apache-2.0
+"""The shared camera -> model pipeline on a tiny random-weight model."""
+
+import dataclasses
+import io
+
+from dvgt2_ros.model import DVGT2Config
+from dvgt2_ros.model.stream import DVGT2Stream, Frame
+from dvgt2_ros.model.weights import load_model
+from dvgt2_ros.runtime import RuntimeInputError
+from dvgt2_ros.runtime.images import CompressedImage, decode, RawImage
+from dvgt2_ros.runtime.pipeline import FramePipeline, LatestSlot, PipelineOptions
+import numpy as np
+from PIL import Image
+import pytest
+
+CAMERAS = ['cam_a', 'cam_b']
+MS = 1_000_000
+
+
+@pytest.fixture(scope='module')
+def model():
+    return load_model(DVGT2Config.preset('tiny'), seed=7)
+
+
+def jpeg(seed, size=(48, 32)):
+    rng = np.random.default_rng(seed)
+    buffer = io.BytesIO()
+    Image.fromarray(rng.integers(0, 255, (size[1], size[0], 3), np.uint8)).save(buffer, 'JPEG')
+    return CompressedImage('jpeg', buffer.getvalue())
+
+
+def feed(pipeline, frames, start_ms=0, period_ms=500, size=(48, 32)):
+    """Cameras 7 ms apart within a frame; returns the accepted sets."""
+    accepted = []
+    for frame in range(frames):
+        for cam in range(len(CAMERAS)):
+            stamp = (start_ms + frame * period_ms + 7 * cam) * MS
+            synced = pipeline.add_image(cam, stamp, jpeg(frame * 10 + cam, size))
+            if synced is not None:
+                accepted.append(synced)
+    return accepted
+
+
+def test_results_equal_the_stream_on_the_same_pixels(model):
+    pipeline = FramePipeline(DVGT2Stream(model), CAMERAS)
+    reference = DVGT2Stream(model)
+    for synced in feed(pipeline, 3):
+        result = pipeline.process(synced)
+        images = [decode(payload) for payload in synced.items]
+        expected = reference.step(Frame(images=images, stamp_ns=synced.stamp_ns))
+        assert np.array_equal(result.frame.points, expected.points)
+        assert np.array_equal(result.frame.trajectory, expected.trajectory)
+        assert result.frame.stamp_ns == synced.stamp_ns == synced.stamps_ns[0]
+        assert len(result.cloud) > 0 and result.reset_reason is None
+        assert {'decode', 'model', 'cloud', 'pipeline_total'} <= set(result.timings_ms)
+
+
+def test_12_hz_cameras_give_2_hz_model_frames(model):
+    pipeline = FramePipeline(DVGT2Stream(model), CAMERAS)
+    accepted = feed(pipeline, 25, period_ms=83)
+    assert [s.stamp_ns // MS for s in accepted] == [0, 498, 996, 1494, 1992]
+
+
+def test_time_jump_and_gap_reset_the_stream(model):
+    pipeline = FramePipeline(DVGT2Stream(model), CAMERAS)
+    for synced in feed(pipeline, 2, start_ms=10_000):
+        pipeline.process(synced)
+    (first_after_loop, *_) = feed(pipeline, 1, start_ms=0)
+    result = pipeline.process(first_after_loop)
+    assert 'time jumped backwards by 10.500 s' in result.reset_reason
+    assert result.frame.index == 0
+    (after_gap,) = feed(pipeline, 1, start_ms=5_000)
+    result = pipeline.process(after_gap)
+    assert 'gap of 5.000 s' in result.reset_reason and result.frame.index == 0
+    assert pipeline.resets == 2
+
+
+def test_corrupt_image_is_rejected_without_advancing_the_stream(model):
+    pipeline = FramePipeline(DVGT2Stream(model), CAMERAS)
+    (good, *_) = feed(pipeline, 1)
+    pipeline.process(good)
+    bad = dataclasses.replace(feed(pipeline, 1, start_ms=500)[0])
+    bad.items[1] = CompressedImage('jpeg', good.items[1].data[:200])
+    with pytest.raises(RuntimeInputError, match=r'camera 1 \(cam_b\): corrupt JPEG'):
+        pipeline.process(bad)
+    assert pipeline.frames_rejected == 1 and pipeline.stream.frames_seen == 1
+    wrong = dataclasses.replace(bad)
+    wrong.items[1] = RawImage('yuv422', 2, 2, 4, bytes(8))
+    with pytest.raises(RuntimeInputError, match="'yuv422'"):
+        pipeline.process(wrong)
+
+
+def test_image_size_change_resets_and_mixed_sizes_warn(model):
+    pipeline = FramePipeline(DVGT2Stream(model), CAMERAS)
+    pipeline.process(feed(pipeline, 1)[0])
+    result = pipeline.process(feed(pipeline, 1, start_ms=500, size=(64, 32))[0])
+    assert 'image size changed' in result.reset_reason and result.frame.index == 0
+    mixed = feed(pipeline, 1, start_ms=1000)[0]
+    mixed.items[1] = jpeg(3, (64, 40))
+    result = pipeline.process(mixed)
+    assert any('different image sizes cam_a=48x32, cam_b=64x40' in w for w in result.warnings)
+
+
+def test_ego_status_inputs_for_checkpoints_that_use_them():
+    config = DVGT2Config.preset('tiny')
+    config = config.replace(ego_head=dataclasses.replace(config.ego_head, enable_ego_status=True))
+    pipeline = FramePipeline(DVGT2Stream(load_model(config)), CAMERAS)
+    result = pipeline.process(feed(pipeline, 1)[0])
+    assert any('no odometry' in w for w in result.warnings)
+    pipeline.update_odometry(0, (5.0, 0.0))
+    pipeline.update_odometry(500 * MS, (6.0, 0.5))
+    pipeline.update_command(2)
+    assert pipeline.ego.acceleration_xy == (2.0, 1.0)
+    assert pipeline.ego.acceleration_source == 'finite_difference'
+    assert pipeline._ego_status([])[:4].tolist() == pytest.approx([-0.05, 0.6, -0.1, 0.2])
+    with pytest.raises(RuntimeInputError, match='9'):
+        pipeline.update_command(9)
+
+
+def test_latest_slot_keeps_only_the_newest():
+    slot = LatestSlot()
+    assert not slot.put(1)
+    assert slot.put(2) and slot.replaced == 1
+    assert slot.get(0.1) == 2 and slot.get(0.01) is None
+    slot.close()
+    assert slot.get() is None
+
+
+def test_options_are_validated():
+    with pytest.raises(RuntimeInputError, match='-0.5'):
+        PipelineOptions(sync_slop_s=-0.5)
+    with pytest.raises(RuntimeInputError, match="'martian'"):
+        PipelineOptions(command_order='martian')
