@@ -54,7 +54,7 @@ def install_env():
 
 
 def ros2_run_lookup(package, executable, env):
-    """What `ros2 run package executable` would execute."""
+    """Return what `ros2 run package executable` would execute."""
     os.environ['AMENT_PREFIX_PATH'], saved = env['AMENT_PREFIX_PATH'], os.environ.get(
         'AMENT_PREFIX_PATH')
     try:

@@ -73,14 +73,23 @@ def resize_image(image: np.ndarray | Image.Image, mode: str = 'crop', backend: s
     """
     if backend not in RESIZE_BACKENDS:
         raise ModelError(f'resize backend must be one of {RESIZE_BACKENDS!r}, got {backend!r}')
-    rgb = to_rgb(image)
-    width, height = rgb.size
+    plain_rgb = (isinstance(image, np.ndarray) and image.dtype == np.uint8 and image.ndim == 3
+                 and image.shape[2] == 3)
+    if backend == 'torch' and plain_rgb:
+        pixels = image                              # no round trip through PIL
+    else:
+        rgb = to_rgb(image)
+        pixels = None if backend == 'pil' else np.array(rgb)
+    height, width = (pixels.shape[:2] if pixels is not None else rgb.size[::-1])
     new_h, new_w = target_size(height, width, mode)
     if backend == 'pil':
         out = np.array(rgb.resize((new_w, new_h), Image.Resampling.BICUBIC))
     else:
-        pixels = torch.from_numpy(np.array(rgb)).permute(2, 0, 1)[None]
-        out = F.interpolate(pixels, size=(new_h, new_w), mode='bicubic', antialias=True)
+        # channels-last uint8 takes torch's vectorised antialiasing path
+        if not pixels.flags.writeable:
+            pixels = pixels.copy()
+        channels_last = torch.from_numpy(np.ascontiguousarray(pixels)).permute(2, 0, 1)[None]
+        out = F.interpolate(channels_last, size=(new_h, new_w), mode='bicubic', antialias=True)
         out = out[0].permute(1, 2, 0).numpy()
     if mode == 'crop' and new_h > TARGET_SIZE:
         top = (new_h - TARGET_SIZE) // 2
@@ -88,30 +97,40 @@ def resize_image(image: np.ndarray | Image.Image, mode: str = 'crop', backend: s
     return np.ascontiguousarray(out)
 
 
-def _pad_to(image: torch.Tensor, height: int, width: int) -> torch.Tensor:
-    """Centre-pad [3, h, w] to [3, height, width] with 1.0 (floor half on top/left)."""
-    pad_h, pad_w = height - image.shape[1], width - image.shape[2]
+def _pad_to(image: np.ndarray, height: int, width: int) -> np.ndarray:
+    """Centre-pad uint8 [h, w, 3] to [height, width, 3] with 255 (floor half on top/left)."""
+    pad_h, pad_w = height - image.shape[0], width - image.shape[1]
     if pad_h == 0 and pad_w == 0:
         return image
-    return F.pad(image, (pad_w // 2, pad_w - pad_w // 2, pad_h // 2, pad_h - pad_h // 2),
-                 value=1.0)
-
-
-def stack_views(resized: Sequence[np.ndarray], mode: str = 'crop') -> torch.Tensor:
-    """Resized uint8 views -> float tensor [V, 3, H, W] in [0, 1], padded to a common size."""
-    views = [torch.from_numpy(np.ascontiguousarray(r)).permute(2, 0, 1).float() / 255.0
-             for r in resized]
-    if mode == 'pad':
-        views = [_pad_to(v, TARGET_SIZE, TARGET_SIZE) for v in views]
-    height = max(v.shape[1] for v in views)
-    width = max(v.shape[2] for v in views)
-    return torch.stack([_pad_to(v, height, width) for v in views])
+    return np.pad(image, ((pad_h // 2, pad_h - pad_h // 2), (pad_w // 2, pad_w - pad_w // 2),
+                          (0, 0)), constant_values=255)
 
 
 def padded_uint8(resized: Sequence[np.ndarray], mode: str = 'crop') -> np.ndarray:
-    """Lay out like `stack_views` but in uint8 [V, H, W, 3] (padding = 255), for colours."""
-    return (stack_views(resized, mode).permute(0, 2, 3, 1) * 255.0).round().to(
-        torch.uint8).numpy()
+    """Pad resized uint8 views to a common size: [V, H, W, 3], padding 255 (= 1.0 in [0, 1])."""
+    views = list(resized)
+    if mode == 'pad':
+        views = [_pad_to(v, TARGET_SIZE, TARGET_SIZE) for v in views]
+    height = max(v.shape[0] for v in views)
+    width = max(v.shape[1] for v in views)
+    return np.stack([_pad_to(v, height, width) for v in views])
+
+
+def to_model_tensor(pixels: np.ndarray) -> torch.Tensor:
+    """uint8 [V, H, W, 3] -> float [V, 3, H, W] = pixels / 255 (the official ToTensor values).
+
+    The layout change happens in numpy: converting a permuted uint8 tensor to float in torch
+    is about 10x slower.
+    """
+    return torch.from_numpy(np.ascontiguousarray(pixels.transpose(0, 3, 1, 2))).float().div_(255.0)
+
+
+def stack_views(resized: Sequence[np.ndarray], mode: str = 'crop') -> torch.Tensor:
+    """Resized uint8 views -> float tensor [V, 3, H, W] in [0, 1], padded to a common size.
+
+    Padding happens in uint8: 255 is exactly the official padding value 1.0.
+    """
+    return to_model_tensor(padded_uint8(resized, mode))
 
 
 def preprocess_frame(images: Sequence[np.ndarray | Image.Image], mode: str = 'crop',

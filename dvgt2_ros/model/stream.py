@@ -29,7 +29,7 @@ from dvgt2_ros.model.postprocess import (best_pose_encoding, points_flu_to_rdf,
                                          points_rdf_to_flu, pose_encoding_to_matrix,
                                          pose_flu_to_rdf, pose_rdf_to_flu, top_trajectories,
                                          trajectory_flu_to_rdf, trajectory_rdf_to_flu)
-from dvgt2_ros.model.preprocess import padded_uint8, resize_image, stack_views
+from dvgt2_ros.model.preprocess import padded_uint8, resize_image, to_model_tensor
 import numpy as np
 import torch
 
@@ -275,8 +275,8 @@ class DVGT2Stream:
             mode = self.options.preprocess_mode
             resized = [resize_image(image, mode, self.options.resize_backend)
                        for image in images]
-            tensor = stack_views(resized, mode)
             colors = padded_uint8(resized, mode)
+            tensor = to_model_tensor(colors)
         hw = tuple(tensor.shape[-2:])
         self.model.config.check_image_size(*hw)
         if self.image_hw is not None and hw != self.image_hw:

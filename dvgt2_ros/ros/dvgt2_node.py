@@ -282,7 +282,7 @@ class Dvgt2Node(Node):
 
 
 def usage() -> str:
-    """The --help text: how to run the node and every parameter with its default."""
+    """Return the --help text: how to run the node, every parameter and its default."""
     lines = [__doc__.split('\n\n')[0], '', 'usage: dvgt2_node [--ros-args --params-file FILE '
              '-p NAME:=VALUE ...]', '', 'parameters (read-only ones need a restart):']
     for name, (default, description, read_only, bounds) in settings_table.DECLARATIONS.items():

@@ -3,8 +3,8 @@
 """ROS parameters of dvgt2_node, declared from runtime.settings with descriptors.
 
 Parameters that shape the model, the cache or the subscriptions are read-only (changing them
-needs a restart; rclpy rejects the set with "read-only"); the point-cloud filters, the sync
-tolerance and the camera timeout can be changed at run time and are validated on set.
+needs a restart; rclpy rejects the set with "read-only"); the point-cloud filters and the sync
+tolerance can be changed at run time and are validated on set.
 """
 
 from __future__ import annotations

@@ -80,6 +80,11 @@ def decode_raw(image: RawImage, source: str = 'image') -> np.ndarray:
 
 def decode_compressed(image: CompressedImage, source: str = 'image') -> np.ndarray:
     """Decode a JPEG or PNG payload to RGB uint8 [H, W, 3]."""
+    return np.array(decode_compressed_pil(image, source))
+
+
+def decode_compressed_pil(image: CompressedImage, source: str = 'image') -> Image.Image:
+    """Decode a JPEG or PNG payload to an RGB PIL image (what the PIL resize wants)."""
     payload = bytes(_buffer(image.data))
     if payload.startswith(JPEG_MAGIC):
         kind = 'JPEG'
@@ -90,12 +95,12 @@ def decode_compressed(image: CompressedImage, source: str = 'image') -> np.ndarr
                                 f'{len(payload)!r} bytes, starting {payload[:4].hex()!r}) is '
                                 'neither JPEG nor PNG')
     try:
-        with Image.open(io.BytesIO(payload)) as decoded:
-            decoded.load()
-            if decoded.mode == 'RGBA':
-                white = Image.new('RGBA', decoded.size, (255, 255, 255, 255))
-                decoded = Image.alpha_composite(white, decoded)
-            return np.array(decoded.convert('RGB'))
+        decoded = Image.open(io.BytesIO(payload))
+        decoded.load()
+        if decoded.mode == 'RGBA':
+            white = Image.new('RGBA', decoded.size, (255, 255, 255, 255))
+            decoded = Image.alpha_composite(white, decoded)
+        return decoded if decoded.mode == 'RGB' else decoded.convert('RGB')
     except (OSError, UnidentifiedImageError, ValueError, SyntaxError) as exc:
         raise RuntimeInputError(f'{source}: corrupt {kind} ({len(payload)!r} bytes, format '
                                 f'{image.format!r}): {exc}') from None

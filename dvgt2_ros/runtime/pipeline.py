@@ -26,11 +26,11 @@ from typing import Generic, Sequence, TypeVar
 
 from dvgt2_ros.model.ego_status import COMMAND_ORDERS, COMMANDS, ego_status_vector
 from dvgt2_ros.model.errors import ModelError
-from dvgt2_ros.model.preprocess import resize_image, stack_views
+from dvgt2_ros.model.preprocess import padded_uint8, resize_image, to_model_tensor
 from dvgt2_ros.model.stream import DVGT2Stream, Frame, FrameResult
 from dvgt2_ros.runtime.clouds import build_cloud, CloudFilter
 from dvgt2_ros.runtime.errors import RuntimeInputError
-from dvgt2_ros.runtime.images import CompressedImage, decode, RawImage
+from dvgt2_ros.runtime.images import CompressedImage, decode, decode_compressed_pil, RawImage
 from dvgt2_ros.runtime.sync import ApproximateTimeSync, RateSampler, SyncedSet
 import numpy as np
 
@@ -290,8 +290,8 @@ class FramePipeline:
             self.resets += 1
             self.reset_reasons.append(reason)
         decoded = time.perf_counter()
-        tensor = stack_views(resized, self.stream.options.preprocess_mode)
-        colors = np.stack(resized) if len(set(sizes)) == 1 else None
+        colors = padded_uint8(resized, self.stream.options.preprocess_mode)
+        tensor = to_model_tensor(colors)
         result = self.stream.step(Frame(images=tensor, stamp_ns=synced.stamp_ns,
                                         ego_status=status, colors=colors))
         stepped = time.perf_counter()
@@ -307,13 +307,18 @@ class FramePipeline:
 
     def _decode_view(self, index: int, payload) -> tuple[tuple[int, int], np.ndarray]:
         source = f'camera {index} ({self.cameras[index]})'
-        image = decode(payload, source)
         options = self.stream.options
+        if isinstance(payload, CompressedImage) and options.resize_backend == 'pil':
+            image = decode_compressed_pil(payload, source)     # no numpy round trip
+            size = image.size[::-1]
+        else:
+            image = decode(payload, source)
+            size = image.shape[:2]
         try:
             resized = resize_image(image, options.preprocess_mode, options.resize_backend)
         except ModelError as exc:
             raise RuntimeInputError(f'{source}: {exc}') from None
-        return image.shape[:2], resized
+        return size, resized
 
     def _ego_status(self, warnings: list[str]) -> np.ndarray | None:
         if not self.needs_ego_status:

@@ -81,7 +81,7 @@ DECLARATIONS: dict[str, tuple[Any, str, bool, tuple | None]] = {
                       '3 unknown); empty: unknown', True, None),
     'command_order': ('navsim', f'One-hot command order of the checkpoint: one of '
                       f'{sorted(COMMAND_ORDERS)}', True, None),
-    'camera_timeout': (1.0, 'Warn when a camera has been silent for longer (s)', False,
+    'camera_timeout': (1.0, 'Warn when a camera has been silent for longer (s)', True,
                        (0.05, 3600.0)),
     'warmup': (True, 'Run one frame before subscribing so the first real frame is not slow',
                True, None),

@@ -1,7 +1,6 @@
 # Copyright 2026 The dvgt2_ros Authors
 # SPDX-License-Identifier: Apache-2.0
-"""
-Tests of dvgt2_ros.evaluation.metrics on small cases with hand-computed answers.
+"""Tests of dvgt2_ros.evaluation.metrics on small cases with hand-computed answers.
 
 Every expected number is derived in a comment next to the assertion.
 """
@@ -270,8 +269,7 @@ def test_translation_angle_folding():
 
 
 def three_pose_clip():
-    """
-    Return (pred, gt) poses of a 3-frame clip with known pairwise errors.
+    """Return (pred, gt) poses of a 3-frame clip with known pairwise errors.
 
     GT: the ego moves along +x: identity, (1, 0, 0), (2, 0, 0).
     Pred: identity; [Rz(90) | (1, 0, 0)]; [I | (-2, 0, 0)].

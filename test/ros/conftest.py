@@ -65,5 +65,5 @@ def wait_for(predicate, timeout: float = 30.0, interval: float = 0.02) -> bool:
 
 @pytest.fixture
 def waiter():
-    """The polling helper, as a fixture (test modules cannot import conftest)."""
+    """Provide the polling helper as a fixture (test modules cannot import conftest)."""
     return wait_for

@@ -41,8 +41,8 @@ class Rig(Node):
 
     def __init__(self, context, prefix, count, transport):
         super().__init__(f'rig_{prefix.strip("/")}', context=context)
-        self.topics = [f'{prefix}/cam_{i}/image' + ('/compressed' if transport == 'compressed'
-                                                     else '') for i in range(count)]
+        suffix = '/compressed' if transport == 'compressed' else ''
+        self.topics = [f'{prefix}/cam_{i}/image{suffix}' for i in range(count)]
         kind = CompressedImage if transport == 'compressed' else Image
         reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         self.pubs = [self.create_publisher(kind, t, reliable) for t in self.topics]
@@ -207,7 +207,12 @@ def test_camera_dropout_corrupt_image_and_time_jump(rig_factory, waiter):
 
 
 def test_parameters_are_validated_at_set_time(rig_factory):
-    _, node = rig_factory('/params', 1, 'compressed')
+    _, node = rig_factory('/params', 1, 'compressed', publish_tf=True)
+    try:
+        import tf2_ros  # noqa: F401
+        assert node.tf_broadcaster is not None
+    except ImportError:                       # pip-only ROS: TF is off, with one warning
+        assert node.tf_broadcaster is None
     result = node.set_parameters([Parameter('points_stride', value=2)])[0]
     assert result.successful and node.pipeline.options.cloud_filter.stride == 2
     result = node.set_parameters([Parameter('points_stride', value=0)])[0]

@@ -1,0 +1,265 @@
+# Copyright 2026 The dvgt2_ros Authors
+# SPDX-License-Identifier: Apache-2.0
+"""run_bag: the node's computation on a bag, offline, as fast as the model goes, no DDS.
+
+    run_bag BAG --params-file config/nuscenes.yaml --out results/scene-0103 [--npz run.npz]
+
+Reads the camera (and ego-status) topics named in the node's parameter file, feeds them in log
+order through the same runtime.Session the node builds (sync, 2 Hz sampling by stamp,
+decoding, the stream, the cloud), and writes the node's output topics (/dvgt2/points,
+/dvgt2/ego_motion, /dvgt2/odom, /dvgt2/trajectory, /dvgt2/trajectory_candidates) into a new
+bag with the very message builders the node publishes with. Unlike the live node, nothing is
+ever dropped for being late: every sampled set is processed, in order. Optionally a per-frame
+.npz of the results (and the dataset tokens of /dataset/frame, for evaluation).
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+import sys
+from typing import Any
+
+from dvgt2_ros.bag import topics as bag_topics
+from dvgt2_ros.bag.errors import BagError
+from dvgt2_ros.bag.writer import add_output_arguments, BagWriter, run_cli, typestore
+from dvgt2_ros.model.errors import ModelError
+from dvgt2_ros.ros import messages
+from dvgt2_ros.runtime.errors import RuntimeInputError
+from dvgt2_ros.runtime.images import CompressedImage, RawImage
+from dvgt2_ros.runtime.session import Session
+from dvgt2_ros.runtime.settings import (load_params_yaml, NODE_NAME, Settings,
+                                        settings_from_mapping)
+import numpy as np
+from rclpy.serialization import serialize_message
+from rosbags.highlevel import AnyReader
+from tqdm import tqdm
+import yaml
+
+NS = 1_000_000_000
+#: How far (s) a /dataset/frame stamp may be from a processed set's stamp to be joined to it.
+TOKEN_MATCH_S = 0.25
+
+
+def output_topic(relative: str, node_name: str = NODE_NAME) -> str:
+    """'~/points' -> '/dvgt2/points' (what the node's private names expand to)."""
+    return relative.replace('~', f'/{node_name}', 1)
+
+
+def parse_overrides(items: list[str]) -> dict[str, Any]:
+    """-p NAME:=VALUE pairs (values parsed as YAML, like ROS does)."""
+    values = {}
+    for item in items:
+        if ':=' not in item:
+            raise RuntimeInputError(f'parameter override {item!r} must look like NAME:=VALUE')
+        name, text = item.split(':=', 1)
+        values[name] = yaml.safe_load(text) if text else ''
+    return values
+
+
+def to_payload(msgtype: str, msg) -> RawImage | CompressedImage:
+    """Turn a rosbags Image/CompressedImage into the runtime payload."""
+    if msgtype == 'sensor_msgs/msg/CompressedImage':
+        return CompressedImage(msg.format, msg.data)
+    return RawImage(msg.encoding, msg.height, msg.width, msg.step, msg.data,
+                    bool(msg.is_bigendian))
+
+
+class FrameLog:
+    """Per-frame results for the .npz (small arrays; points only when asked)."""
+
+    def __init__(self, keep_points: bool):
+        self.keep_points = keep_points
+        self.rows: dict[str, list] = {}
+
+    def add(self, result) -> None:
+        """Append one processed frame."""
+        frame = result.frame
+        row = {'stamp_ns': result.synced.stamp_ns, 'camera_stamps_ns': result.synced.stamps_ns,
+               'index': frame.index, 'trajectory': frame.trajectory,
+               'candidates': frame.candidates, 'candidate_scores': frame.candidate_scores,
+               'motion': frame.motion, 'pose': frame.pose, 'reset': bool(result.reset_reason)}
+        if self.keep_points:
+            row.update(points=frame.points, confidence=frame.confidence)
+        for key, value in row.items():
+            self.rows.setdefault(key, []).append(value)
+
+    def save(self, path: Path, tokens: list[tuple[int, str]]) -> None:
+        """Write the arrays, with the dataset frame JSON joined by nearest stamp."""
+        arrays = {key: np.asarray(values) for key, values in self.rows.items()}
+        stamps = arrays.get('stamp_ns', np.zeros(0, np.int64))
+        joined = []
+        for stamp in stamps:
+            best = min(tokens, key=lambda t: abs(t[0] - stamp), default=None)
+            ok = best is not None and abs(best[0] - stamp) <= TOKEN_MATCH_S * NS
+            joined.append(best[1] if ok else '')
+        arrays['dataset_frame'] = np.asarray(joined, dtype=object).astype(str)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(path.name + '.partial.npz')
+        np.savez_compressed(tmp, **arrays)
+        tmp.replace(path)
+
+
+def run(bag: Path, settings: Settings, out: Path | None, npz: Path | None = None, *,
+        storage: str = 'mcap', compress: str = 'none', overwrite: bool = False,
+        keep_points: bool = False, max_frames: int = 0, progress: bool = True) -> dict:
+    """Run the pipeline over a bag.
+
+    Args:
+        bag: input rosbag2 folder (or .mcap/.db3 file).
+        settings: the node settings (camera topics, model, filters, ...).
+        out: output bag folder (None: no bag).
+        npz: per-frame results file (None: none).
+        storage, compress, overwrite: output bag options.
+        keep_points: store pointmaps and confidences in the .npz (large).
+        max_frames: stop after this many processed frames (0: all).
+        progress: show a progress bar.
+
+    Returns:
+        Counts: frames, rejected, resets, messages read.
+
+    Raises:
+        BagError: the bag cannot be read or lacks a camera topic; RuntimeInputError /
+            ModelError for bad settings or checkpoints.
+    """
+    ego_topics = {settings.odometry_topic: 'odom', settings.acceleration_topic: 'accel',
+                  settings.command_topic: 'command'}
+    ego_topics.pop('', None)
+    session = Session(settings)
+    pipeline = session.pipeline
+    frames = messages.FrameIds(settings.base_frame, settings.odom_frame)
+    log = FrameLog(keep_points) if npz else None
+    tokens: list[tuple[int, str]] = []
+    counts = {'frames': 0, 'rejected': 0, 'messages': 0}
+    writer = BagWriter(out, storage=storage, compress=compress, overwrite=overwrite,
+                       latched_topics=()) if out else None
+    try:
+        with AnyReader([Path(bag)], default_typestore=typestore()) as reader:
+            available = {c.topic: c for c in reader.connections}
+            missing = [t for t in settings.camera_topics if t not in available]
+            if missing:
+                raise BagError(f'{str(bag)!r} has no camera topic {missing!r}; it has '
+                               f'{sorted(available)!r}')
+            camera_index = {t: i for i, t in enumerate(settings.camera_topics)}
+            wanted = [c for c in reader.connections if c.topic in camera_index
+                      or c.topic in ego_topics or c.topic == bag_topics.DATASET_FRAME]
+            total = sum(c.msgcount for c in wanted)
+            if writer:
+                writer.start()
+            last_ns = None
+            bar = tqdm(total=total, unit='msg', desc=Path(bag).name, disable=not progress)
+            for connection, log_ns, raw in reader.messages(connections=wanted):
+                bar.update()
+                counts['messages'] += 1
+                msg = reader.deserialize(raw, connection.msgtype)
+                topic = connection.topic
+                if topic == bag_topics.DATASET_FRAME:
+                    tokens.append((log_ns, msg.data))      # JSON; log time = its key frame
+                    continue
+                if topic in ego_topics:
+                    feed_ego(pipeline, ego_topics[topic], msg)
+                    continue
+                stamp = msg.header.stamp.sec * NS + msg.header.stamp.nanosec
+                synced = pipeline.add_image(camera_index[topic], stamp,
+                                            to_payload(connection.msgtype, msg))
+                if synced is None:
+                    continue
+                try:
+                    result = pipeline.process(synced)
+                except RuntimeInputError as exc:
+                    counts['rejected'] += 1
+                    bar.write(f'run_bag: frame at {synced.stamp_ns / NS:.3f} s skipped: {exc}')
+                    continue
+                if result.reset_reason:
+                    bar.write(f'run_bag: stream reset: {result.reset_reason}')
+                dt = None if last_ns is None or result.frame.index == 0 else (
+                    (result.synced.stamp_ns - last_ns) / NS)
+                last_ns = result.synced.stamp_ns
+                if writer:
+                    for relative, message in messages.frame_messages(result, frames,
+                                                                     dt).items():
+                        writer.write_raw(output_topic(relative), messages.OUTPUT_TYPES[relative],
+                                         serialize_message(message), result.synced.stamp_ns)
+                if log:
+                    log.add(result)
+                counts['frames'] += 1
+                bar.set_postfix(frames=counts['frames'])
+                if max_frames and counts['frames'] >= max_frames:
+                    break
+            bar.close()
+        if writer:
+            writer.close()
+    except BaseException:
+        if writer:
+            writer.abort()
+        raise
+    finally:
+        session.close()
+    if log:
+        log.save(npz, tokens)
+    counts.update(resets=pipeline.resets, sync_dropped=pipeline.sync.counters.dropped)
+    return counts
+
+
+def feed_ego(pipeline, kind: str, msg) -> None:
+    """Route an odometry / acceleration / command message to the pipeline."""
+    if kind == 'odom':
+        stamp = msg.header.stamp.sec * NS + msg.header.stamp.nanosec
+        pipeline.update_odometry(stamp, (msg.twist.twist.linear.x, msg.twist.twist.linear.y))
+    elif kind == 'accel':
+        pipeline.update_acceleration((msg.accel.linear.x, msg.accel.linear.y))
+    else:
+        pipeline.update_command(int(msg.data))
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Build the command line of run_bag."""
+    parser = argparse.ArgumentParser(
+        prog='run_bag', description=__doc__.split('\n\n')[0] + ' ' + __doc__.split('\n\n')[2],
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        epilog='Example: run_bag bags/scene-0103 --params-file config/nuscenes.yaml '
+               '-p checkpoint:=dvgt2.pt --out results/scene-0103 --npz results/scene-0103.npz')
+    parser.add_argument('bag', type=Path, help='input bag folder (or .mcap / .db3 file)')
+    parser.add_argument('--params-file', type=Path, required=True,
+                        help="the node's ROS parameter file (e.g. config/nuscenes.yaml)")
+    parser.add_argument('-p', '--param', action='append', default=[], metavar='NAME:=VALUE',
+                        help='override one parameter, as with --ros-args -p (repeatable)')
+    parser.add_argument('--out', type=Path, help='output bag folder with the node topics')
+    parser.add_argument('--npz', type=Path, help='per-frame results (.npz)')
+    parser.add_argument('--npz-points', action='store_true',
+                        help='also store pointmaps and confidences in the .npz')
+    parser.add_argument('--max-frames', type=int, default=0,
+                        help='stop after this many model frames (0: all)')
+    add_output_arguments(parser)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of `ros2 run dvgt2_ros run_bag`."""
+    args = build_parser().parse_args(argv)
+    if not args.out and not args.npz:
+        print('run_bag: nothing to write; give --out and/or --npz', file=sys.stderr)
+        return 2
+
+    def body() -> int:
+        try:
+            values = load_params_yaml(args.params_file)
+            values.update(parse_overrides(args.param))
+            values.pop('use_sim_time', None)
+            settings = settings_from_mapping(values)
+            counts = run(args.bag, settings, args.out, args.npz, storage=args.storage,
+                         compress=args.compress, overwrite=args.overwrite,
+                         keep_points=args.npz_points, max_frames=args.max_frames,
+                         progress=not args.no_progress)
+        except (RuntimeInputError, ModelError) as exc:
+            raise BagError(str(exc)) from None
+        print(f'run_bag: {counts["frames"]} frames from {counts["messages"]} messages '
+              f'({counts["rejected"]} rejected, {counts["resets"]} stream resets)'
+              + (f' -> {args.out}' if args.out else '') + (f', {args.npz}' if args.npz else ''))
+        return 0
+
+    return run_cli('run_bag', body)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,114 @@
+# Copyright 2026 The dvgt2_ros Authors
+# SPDX-License-Identifier: Apache-2.0
+"""benchmark_checkpoint: load time and peak RSS of loading a checkpoint with load_model.
+
+Without the real dvgt2.pt (not downloadable here), --make writes a random checkpoint of the
+released size and layout (1,951 tensors, 1.71 B parameters, fp32, official key names, saved
+under "model" like a training checkpoint). The load is measured in a fresh process: build on
+the meta device, memory-map the file, assign the tensors, move to --device. A naive
+`DVGT2(config).load_state_dict(torch.load(path))` needs two copies of the weights; the point is
+to stay near one. Last line: one JSON object.
+
+    benchmark_checkpoint --make /tmp/dvgt2_random.pt --preset dvgt2
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+from pathlib import Path
+import subprocess
+import sys
+import time
+
+from dvgt2_ros.model.config import DVGT2Config, PRESETS
+import torch
+
+# VmHWM (not ru_maxrss, which survives exec and would report the parent's peak)
+CHILD = """
+import json, sys, time
+import torch
+from dvgt2_ros.model.config import DVGT2Config
+from dvgt2_ros.model.weights import load_model
+def hwm():
+    for line in open('/proc/self/status'):
+        if line.startswith('VmHWM:'):
+            return int(line.split()[1])
+before = hwm()
+start = time.perf_counter()
+model = load_model(DVGT2Config.preset(sys.argv[2]), sys.argv[1], device=sys.argv[3])
+seconds = time.perf_counter() - start
+loaded = hwm()
+# the memory map pages weights in lazily; touch every byte so the peak is what inference needs
+start = time.perf_counter()
+with torch.no_grad():
+    checksum = float(sum(t.double().sum() for t in model.state_dict().values()))
+touch = time.perf_counter() - start
+params = sum(p.numel() for p in model.parameters())
+print(json.dumps({'load_s': seconds, 'touch_s': touch, 'rss_before_kib': before,
+                  'rss_after_load_kib': loaded, 'peak_rss_kib': hwm(), 'parameters': params,
+                  'checksum_finite': checksum == checksum}))
+"""
+
+
+def make_checkpoint(path: Path, preset: str) -> int:
+    """Write a random checkpoint of the preset's exact keys/shapes; returns its bytes."""
+    from dvgt2_ros.model.dvgt2 import DVGT2
+    with torch.device('meta'):
+        model = DVGT2(DVGT2Config.preset(preset))
+    generator = torch.Generator().manual_seed(0)
+    state = {}
+    for name, tensor in model.state_dict().items():
+        value = torch.empty(tensor.shape, dtype=tensor.dtype)
+        if value.is_floating_point():
+            value.normal_(0.0, 0.02, generator=generator)
+        state[name] = value
+    path.parent.mkdir(parents=True, exist_ok=True)
+    torch.save({'model': state, 'epoch': 0}, path)
+    return path.stat().st_size
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Optionally make the checkpoint, then measure one load in a fresh process."""
+    parser = argparse.ArgumentParser(prog='benchmark_checkpoint',
+                                     description=__doc__.split('\n\n')[0],
+                                     formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    parser.add_argument('checkpoint', type=Path, nargs='?', help='existing checkpoint')
+    parser.add_argument('--make', type=Path, help='write a random checkpoint here first')
+    parser.add_argument('--preset', default='dvgt2', choices=sorted(PRESETS))
+    parser.add_argument('--device', default='cpu')
+    args = parser.parse_args(argv)
+    path = args.make or args.checkpoint
+    if path is None:
+        parser.error('give a checkpoint or --make PATH')
+    record = {'benchmark': 'checkpoint_load', 'preset': args.preset, 'device': args.device}
+    if args.make:
+        start = time.perf_counter()
+        record['checkpoint_bytes'] = make_checkpoint(args.make, args.preset)
+        record['make_s'] = round(time.perf_counter() - start, 1)
+        print(f'wrote {args.make} ({record["checkpoint_bytes"] / 1e9:.2f} GB) in '
+              f'{record["make_s"]} s', flush=True)
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(
+        [str(Path(__file__).resolve().parents[2]), os.environ.get('PYTHONPATH', '')]))
+    child = subprocess.run([sys.executable, '-c', CHILD, str(path), args.preset, args.device],
+                           capture_output=True, text=True, env=env, check=False)
+    if child.returncode:
+        print(child.stderr, file=sys.stderr)
+        return 1
+    result = json.loads(child.stdout.strip().splitlines()[-1])
+    size = path.stat().st_size
+    record.update(result, checkpoint_bytes=size,
+                  peak_rss_over_checkpoint=round(result['peak_rss_kib'] * 1024 / size, 3))
+    print(f'loaded {result["parameters"]:,} parameters in {result["load_s"]:.1f} s (RSS '
+          f'{result["rss_after_load_kib"] / 2**20:.2f} GiB: the file is memory-mapped); after '
+          f'touching every weight ({result["touch_s"]:.1f} s) peak RSS '
+          f'{result["peak_rss_kib"] / 2**20:.2f} GiB for a {size / 2**30:.2f} GiB checkpoint '
+          f'({record["peak_rss_over_checkpoint"]:.2f}x; the process before loading: '
+          f'{result["rss_before_kib"] / 2**20:.2f} GiB)')
+    print(json.dumps(record, separators=(',', ':')))
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,213 @@
+# Copyright 2026 The dvgt2_ros Authors
+# SPDX-License-Identifier: Apache-2.0
+"""benchmark_streaming: per-frame latency, peak memory and cache bytes against frame index.
+
+Three ways to produce frame t's outputs, same weights:
+    window        sliding window of W frames, preallocated ring cache (the package default)
+    full_history  K/V cache of every past frame (concatenated each step)
+    batch         recompute frames 0..t with the causal batch forward, read frame t
+Latency: median of --repeats runs of the whole sequence (time.perf_counter around each
+step, CUDA synchronised). Peak memory: one extra accounting pass; on CPU the largest sum of live
+tensor storages created during the step (evaluation/memory.py) plus the streaming state held
+before it, on CUDA torch.cuda.max_memory_allocated minus the weights. Cache bytes: the stream's
+state after the step (K/V cache, ego window, batch-mode history). The last line of the output
+is one JSON object: per mode, per-frame lists latency_ms, peak_bytes, cache_bytes (+ flops).
+
+    benchmark_streaming --preset tiny --frames 128 --views 6 --modes window,full_history,batch
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import statistics
+import sys
+import time
+
+from dvgt2_ros.evaluation.memory import PeakMemoryTracker
+from dvgt2_ros.model.config import config_from_official, DVGT2Config, PRESETS
+from dvgt2_ros.model.cost import estimate_frame_flops
+from dvgt2_ros.model.stream import DVGT2Stream, Frame, MODES, StreamOptions
+from dvgt2_ros.model.weights import load_model
+import torch
+
+CHECKPOINTS = (16, 32, 64, 128)
+
+
+def frame_flops(config, mode: str, t: int, args) -> float:
+    """Analytic FLOPs of frame t in a mode (see model/cost.py)."""
+    max_ego = config.ego_head.max_frames
+    if mode == 'window':
+        kw = {'attended_frames': min(t + 1, args.window)}
+    elif mode == 'full_history':
+        kw = {'attended_frames': t + 1, 'ego_frames': min(t + 1, max_ego)}
+    else:
+        kw = {'attended_frames': t + 1, 'recomputed_frames': t + 1,
+              'ego_frames': min(t + 1, max_ego)}
+    return estimate_frame_flops(config, args.views, args.height, args.width, **kw)['total']
+
+
+def run_mode(model, mode: str, frames: int, clip: torch.Tensor, args) -> dict:
+    """Latency (median over repeats), peak and cache bytes for every frame of one mode."""
+    device = torch.device(args.device)
+    limit = args.batch_max_frames if mode == 'batch' else frames
+    latencies: list[list[float]] = []
+    for _ in range(args.batch_repeats if mode == 'batch' else args.repeats):
+        stream = DVGT2Stream(model, StreamOptions(mode=mode, window=args.window,
+                                                  device=args.device, dtype=args.dtype))
+        times = []
+        for t in range(min(frames, limit)):
+            if device.type == 'cuda':
+                torch.cuda.synchronize(device)
+            start = time.perf_counter()
+            stream.step(Frame(images=clip[t % len(clip)]))
+            if device.type == 'cuda':
+                torch.cuda.synchronize(device)
+            times.append(1000.0 * (time.perf_counter() - start))
+            if args.time_limit and sum(times) / 1000.0 > args.time_limit:
+                break
+        latencies.append(times)
+    done = min(len(t) for t in latencies)
+    latency = [statistics.median(run[t] for run in latencies) for t in range(done)]
+    stream = DVGT2Stream(model, StreamOptions(mode=mode, window=args.window, device=args.device,
+                                              dtype=args.dtype))
+    peaks, caches = [], []
+    weights = sum(p.nbytes for p in model.parameters()) + sum(b.nbytes for b in model.buffers())
+    for t in range(done):
+        held = stream.cache_bytes
+        if device.type == 'cuda':
+            torch.cuda.reset_peak_memory_stats(device)
+            stream.step(Frame(images=clip[t % len(clip)]))
+            peaks.append(int(torch.cuda.max_memory_allocated(device) - weights))
+        else:
+            with PeakMemoryTracker() as tracker:
+                stream.step(Frame(images=clip[t % len(clip)]))
+            peaks.append(int(held + tracker.peak_bytes))
+        caches.append(int(stream.cache_bytes))
+    config = model.config
+    return {'latency_ms': [round(x, 3) for x in latency], 'peak_bytes': peaks,
+            'cache_bytes': caches,
+            'flops': [frame_flops(config, mode, t, args) for t in range(done)]}
+
+
+def ratios(results: dict) -> dict:
+    """Compute window / full_history at the checkpoint frames (latency and memory)."""
+    out = {}
+    window, full = results.get('window'), results.get('full_history')
+    if not window or not full:
+        return out
+    for t in CHECKPOINTS:
+        i = t - 1
+        if i < len(window['latency_ms']) and i < len(full['latency_ms']):
+            out[str(t)] = {
+                'latency': round(window['latency_ms'][i] / full['latency_ms'][i], 4),
+                'peak_bytes': round(window['peak_bytes'][i] / full['peak_bytes'][i], 4),
+                'cache_bytes': round(window['cache_bytes'][i] / full['cache_bytes'][i], 4)}
+    return out
+
+
+def plot(results: dict, path: str, title: str) -> None:
+    """Latency and peak memory against frame index, one line per mode (PNG)."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
+    for mode, data in results.items():
+        frames = range(1, len(data['latency_ms']) + 1)
+        axes[0].plot(frames, data['latency_ms'], label=mode)
+        axes[1].plot(frames, [b / 2 ** 20 for b in data['peak_bytes']], label=mode)
+        axes[2].plot(frames, [b / 2 ** 20 for b in data['cache_bytes']], label=mode)
+    for ax, label in zip(axes, ('latency per frame (ms)', 'peak memory per frame (MiB)',
+                                'streaming state after the frame (MiB)')):
+        ax.set_xlabel('frame index t')
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+        ax.legend()
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Command line."""
+    parser = argparse.ArgumentParser(prog='benchmark_streaming', description=__doc__.split(
+        '\n\n')[0], formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    parser.add_argument('--preset', default='tiny', choices=sorted(PRESETS))
+    parser.add_argument('--config-json', help='official constructor arguments instead of a preset')
+    parser.add_argument('--frames', type=int, default=128, help='frames T per mode')
+    parser.add_argument('--views', type=int, default=6)
+    parser.add_argument('--height', type=int, default=128)
+    parser.add_argument('--width', type=int, default=224)
+    parser.add_argument('--window', type=int, default=4)
+    parser.add_argument('--modes', default='window,full_history,batch',
+                        help=f'comma-separated subset of {",".join(MODES)}')
+    parser.add_argument('--repeats', type=int, default=3, help='timing runs (median)')
+    parser.add_argument('--batch-max-frames', type=int, default=32,
+                        help='batch mode recomputes everything, so it stops here')
+    parser.add_argument('--batch-repeats', type=int, default=1,
+                        help='timing runs of the (slow, quadratic) batch mode')
+    parser.add_argument('--time-limit', type=float, default=0.0,
+                        help='stop a mode once a run took this many seconds (0: no limit)')
+    parser.add_argument('--device', default='cpu')
+    parser.add_argument('--dtype', default='float32', choices=('float32', 'bfloat16'))
+    parser.add_argument('--threads', type=int, default=0, help='torch CPU threads (0: default)')
+    parser.add_argument('--plot', help='write the PNG figure here')
+    parser.add_argument('--json-out', help='also write the final JSON object to this file')
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the benchmark; print a summary and, last, one JSON line."""
+    args = build_parser().parse_args(argv)
+    modes = [m for m in args.modes.split(',') if m]
+    unknown = sorted(set(modes) - set(MODES))
+    if unknown:
+        print(f'benchmark_streaming: unknown modes {unknown}; choose from {MODES}',
+              file=sys.stderr)
+        return 2
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    config = (config_from_official(args.config_json) if args.config_json
+              else DVGT2Config.preset(args.preset))
+    model = load_model(config, device=args.device)
+    generator = torch.Generator().manual_seed(0)
+    clip = torch.rand(8, args.views, 3, args.height, args.width, generator=generator)
+    results = {}
+    for mode in modes:
+        started = time.perf_counter()
+        results[mode] = run_mode(model, mode, args.frames, clip, args)
+        data = results[mode]
+        elapsed = time.perf_counter() - started
+        print(f'{mode:>12}: {len(data["latency_ms"])} frames in {elapsed:.0f}'
+              f' s; latency t=1 {data["latency_ms"][0]:.1f} ms, last '
+              f'{data["latency_ms"][-1]:.1f} ms; peak last {data["peak_bytes"][-1] / 2**20:.1f} '
+              f'MiB; state last {data["cache_bytes"][-1] / 2**20:.2f} MiB', flush=True)
+    summary = ratios(results)
+    for t, r in summary.items():
+        print(f'window/full_history at T={t}: latency {r["latency"]:.3f}, peak memory '
+              f'{r["peak_bytes"]:.3f}, cache {r["cache_bytes"]:.3f}')
+    machine = {'cpu': platform.processor() or platform.machine(), 'threads':
+               torch.get_num_threads(), 'torch': torch.__version__, 'device': args.device}
+    if args.device.startswith('cuda'):
+        machine['device_name'] = torch.cuda.get_device_name(args.device)
+    title = (f'{config.name}: {args.views} views {args.width}x{args.height}, W={args.window}, '
+             f'{machine["device"]} {args.dtype}')
+    if args.plot:
+        plot(results, args.plot, title)
+        print(f'plot: {args.plot}')
+    record = {'benchmark': 'streaming', 'preset': config.name, 'views': args.views,
+              'height': args.height, 'width': args.width, 'W': args.window,
+              'dtype': args.dtype, 'repeats': args.repeats, 'machine': machine,
+              'ratio_window_over_full_history': summary, **results}
+    line = json.dumps(record, separators=(',', ':'))
+    if args.json_out:
+        with open(args.json_out, 'w') as f:
+            f.write(line + '\n')
+    print(line)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
