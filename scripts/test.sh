@@ -9,10 +9,13 @@ set -Eeuo pipefail
 
 ROOT=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 "$ROOT/scripts/setup.sh" --with-devkit
+# the generated setup scripts read unset variables: source them without -u
+set +u
 # shellcheck disable=SC1091
 source "$ROOT/.venv/bin/activate"
 # shellcheck disable=SC1091
 source "$ROOT/install/setup.bash"
+set -u
 export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 export ROS_DOMAIN_ID=${ROS_DOMAIN_ID:-61}
 unset ROS_LOCALHOST_ONLY
