@@ -7,16 +7,11 @@ Every expected number is derived in a comment next to the assertion.
 
 import json
 import math
-from pathlib import Path
 
 from dvgt2_ros.evaluation import EvaluationError
 from dvgt2_ros.evaluation import metrics
 import numpy as np
 import pytest
-
-ROOT = Path(__file__).resolve().parents[2]
-GOLDEN = next((p for p in (ROOT / 'shared' / 'golden', ROOT.parent / 'shared' / 'golden')
-               if p.is_dir()), None)
 
 
 def rot_z(deg):
@@ -231,10 +226,9 @@ def test_accumulate_rejects():
 
 
 @pytest.mark.golden
-@pytest.mark.skipif(GOLDEN is None, reason='shared/golden is not checked out next to the project')
-def test_accumulate_matches_official_postprocessing():
-    post = np.load(GOLDEN / 'postprocess_batch_forward.npz')
-    forward = np.load(GOLDEN / 'batch_forward.npz')
+def test_accumulate_matches_official_postprocessing(golden):
+    post = np.load(golden / 'postprocess_batch_forward.npz')
+    forward = np.load(golden / 'batch_forward.npz')
     for b in range(post['T_ego_curr_ego_past'].shape[0]):
         poses, points = metrics.accumulate_to_first_frame(post['T_ego_curr_ego_past'][b],
                                                           forward['points'][b])

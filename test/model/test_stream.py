@@ -149,7 +149,7 @@ def test_uint8_frames_and_preprocessed_tensors_agree(model):
     rng = np.random.default_rng(0)
     images = [rng.integers(0, 256, (90, 160, 3), dtype=np.uint8) for _ in range(2)]
     a = DVGT2Stream(model).step(Frame(images=images))
-    tensor = torch.from_numpy(a.colors).permute(0, 3, 1, 2).float() / 255.0
+    tensor = (torch.from_numpy(a.colors).permute(0, 3, 1, 2).float() / 255.0).contiguous()
     b = DVGT2Stream(model).step(Frame(images=tensor))
     assert a.points.shape == (2, 288, 512, 3)
     assert np.array_equal(a.points, b.points)
