@@ -34,18 +34,14 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 export ROS_DOMAIN_ID=${ROS_DOMAIN_ID:-37}
 
 # `ros2 run dvgt2_ros <exe>`, resolved exactly like ros2cli does (ament index -> lib/dvgt2_ros)
-ros2_run() {
-  local exe=$1; shift
-  local prefix
-  prefix=$(python -c 'from ament_index_python.packages import get_package_prefix as p; print(p("dvgt2_ros"))')
-  "$prefix/lib/dvgt2_ros/$exe" "$@"
-}
+PREFIX=$(python -c 'from ament_index_python.packages import get_package_prefix as p; print(p("dvgt2_ros"))')
+exe() { echo "$PREFIX/lib/dvgt2_ros/$1"; }
 
 step "generate the sample nuScenes scene ($FRAMES key frames, 6 cameras, 1600x900) in $OUT/nuscenes"
-ros2_run make_sample_scene --out "$OUT/nuscenes" --frames "$FRAMES" --overwrite --no-progress
+"$(exe make_sample_scene)" --out "$OUT/nuscenes" --frames "$FRAMES" --overwrite --no-progress
 
 step "convert it to a rosbag2 in $OUT/bags"
-ros2_run nuscenes_to_bag --dataroot "$OUT/nuscenes" --version v1.0-mini --out "$OUT/bags" \
+"$(exe nuscenes_to_bag)" --dataroot "$OUT/nuscenes" --version v1.0-mini --out "$OUT/bags" \
   --overwrite --no-progress
 BAG=$OUT/bags/scene-0103
 
@@ -53,9 +49,9 @@ step "start dvgt2_node (config/nuscenes.yaml, use_sim_time) -> $OUT/node.log"
 node_args=(--ros-args --params-file "$ROOT/install/dvgt2_ros/share/dvgt2_ros/config/nuscenes.yaml"
            -p use_sim_time:=true -p camera_timeout:=10.0)
 [[ -n ${DVGT2_CHECKPOINT:-} ]] && node_args+=(-p "checkpoint:=$DVGT2_CHECKPOINT")
-ros2_run dvgt2_node "${node_args[@]}" > "$OUT/node.log" 2>&1 &
+"$(exe dvgt2_node)" "${node_args[@]}" > "$OUT/node.log" 2>&1 &
 NODE_PID=$!
-ros2_run dvgt2_echo --count "$FRAMES" --timeout 300 | tee "$OUT/trajectory.txt" &
+"$(exe dvgt2_echo)" --count "$FRAMES" --timeout 300 | tee "$OUT/trajectory.txt" &
 ECHO_PID=$!
 cleanup() { kill -INT "$NODE_PID" "$ECHO_PID" 2>/dev/null || true; wait "$NODE_PID" 2>/dev/null || true; }
 trap cleanup EXIT
@@ -63,7 +59,7 @@ for _ in $(seq 1 120); do grep -q 'DVGT-2 ready' "$OUT/node.log" && break; sleep
 grep -q 'DVGT-2 ready' "$OUT/node.log" || { cat "$OUT/node.log"; echo 'dvgt2_node did not start' >&2; false; }
 
 step "play the bag at rate $RATE (cameras, ego status; /tf needs tf2_msgs, absent from pip ROS)"
-ros2_run play_bag "$BAG" --rate "$RATE" --wait-for-subscribers 1 --wait-timeout 60 \
+"$(exe play_bag)" "$BAG" --rate "$RATE" --wait-for-subscribers 1 --wait-timeout 60 \
   --topics /cam_front/image_rect/compressed /cam_front_right/image_rect/compressed \
   /cam_front_left/image_rect/compressed /cam_back/image_rect/compressed \
   /cam_back_right/image_rect/compressed /cam_back_left/image_rect/compressed \
