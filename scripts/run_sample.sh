@@ -23,14 +23,8 @@ step() { STEP=$1; echo "==> [sample] $1"; }
 trap 'echo "run_sample.sh: FAILED during step: $STEP" >&2' ERR
 
 "$ROOT/scripts/setup.sh"
-# the generated setup scripts read unset variables: source them without -u
-set +u
 # shellcheck disable=SC1091
-source "$ROOT/.venv/bin/activate"
-# shellcheck disable=SC1091
-source "$ROOT/install/setup.bash"
-set -u
-export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+source "$ROOT/scripts/env.sh"
 export ROS_DOMAIN_ID=${ROS_DOMAIN_ID:-37}
 
 # `ros2 run dvgt2_ros <exe>`, resolved exactly like ros2cli does (ament index -> lib/dvgt2_ros)

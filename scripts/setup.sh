@@ -74,10 +74,8 @@ step "colcon build"
 
 step "done"
 cat <<MSG
-dvgt2_ros is built. To use it in a shell:
-    source $VENV/bin/activate
-    source $ROOT/install/setup.bash
-    export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST   # keep DDS on this host
+dvgt2_ros is built. To use it in a shell (venv + install space, DDS kept on this host):
+    source $ROOT/scripts/env.sh
 then for example:
     dvgt2_node --help     (or, with a full ROS install: ros2 run dvgt2_ros dvgt2_node)
 MSG

@@ -9,16 +9,9 @@ set -Eeuo pipefail
 
 ROOT=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 "$ROOT/scripts/setup.sh" --with-devkit
-# the generated setup scripts read unset variables: source them without -u
-set +u
 # shellcheck disable=SC1091
-source "$ROOT/.venv/bin/activate"
-# shellcheck disable=SC1091
-source "$ROOT/install/setup.bash"
-set -u
-export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+source "$ROOT/scripts/env.sh"
 export ROS_DOMAIN_ID=${ROS_DOMAIN_ID:-61}
-unset ROS_LOCALHOST_ONLY
 cd "$ROOT"
 echo "==> [test] pytest (ROS_DOMAIN_ID=$ROS_DOMAIN_ID, golden: ${DVGT2_GOLDEN_DIR:-../shared/golden})"
 # pytest exits non-zero on failures and with 5 when no test was collected

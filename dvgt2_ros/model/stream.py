@@ -323,12 +323,15 @@ class DVGT2Stream:
                       else [t[0, -1] for t in value]) for key, value in out.items()}
 
     def _postprocess(self, raw: dict, colors: np.ndarray, stamp_ns: int | None) -> FrameResult:
+        # one device -> host copy of every output; everything below works on the host copies
+        raw = {key: (value.float().cpu() if isinstance(value, torch.Tensor)
+                     else [t.float().cpu() for t in value]) for key, value in raw.items()}
         scale = 1.0 / self.model.config.gt_scale_factor
         k = min(self.options.top_k, self.model.config.ego_head.num_anchors)
         traj_reg, traj_cls = raw['diff_traj_reg_list'][-1], raw['diff_traj_cls_list'][-1]
         poses_reg, poses_cls = raw['diff_poses_reg_list'][-1], raw['diff_poses_cls_list'][-1]
-        top, logits, indices = top_trajectories(traj_reg.float(), traj_cls.float(), k)
-        top = top.cpu().double().numpy()
+        top, logits, indices = top_trajectories(traj_reg, traj_cls, k)
+        top = top.double().numpy()
         top[..., :2] *= scale
         candidates = trajectory_rdf_to_flu(top)
         index = self.frames_seen - 1
@@ -336,17 +339,14 @@ class DVGT2Stream:
             motion = np.eye(4)
         else:
             curr_prev = pose_encoding_to_matrix(
-                best_pose_encoding(poses_reg.double(), poses_cls.double())).cpu().numpy()
+                best_pose_encoding(poses_reg.double(), poses_cls.double())).numpy()
             curr_prev[:3, 3] *= scale
             motion = np.linalg.inv(pose_rdf_to_flu(curr_prev))
         self.pose = self.pose @ motion
-        points = points_rdf_to_flu(raw['points'].float().cpu().numpy() * scale)
-        raw_cpu = {key: (value.cpu() if isinstance(value, torch.Tensor)
-                         else [t.cpu() for t in value]) for key, value in raw.items()}
+        points = points_rdf_to_flu(raw['points'].numpy() * np.float32(scale))
         return FrameResult(
-            index=index, stamp_ns=stamp_ns, points=points.astype(np.float32),
-            confidence=raw['points_conf'].float().cpu().numpy(), colors=colors,
+            index=index, stamp_ns=stamp_ns, points=points.astype(np.float32, copy=False),
+            confidence=raw['points_conf'].numpy(), colors=colors,
             motion=motion, pose=self.pose.copy(), trajectory=candidates[0].copy(),
-            candidates=candidates, candidate_scores=torch.sigmoid(logits).cpu().numpy(),
-            candidate_indices=indices.cpu().numpy(), pose_mode=int(poses_cls.argmax()),
-            raw=raw_cpu)
+            candidates=candidates, candidate_scores=torch.sigmoid(logits).numpy(),
+            candidate_indices=indices.numpy(), pose_mode=int(poses_cls.argmax()), raw=raw)

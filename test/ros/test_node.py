@@ -149,30 +149,30 @@ def check_outputs(rig, node, reference, expected_sets, waiter, first_index=0):
     return expected
 
 
-def test_six_compressed_cameras_every_output(rig_factory, waiter):
-    rig, node = rig_factory('/six', 6, 'compressed')
+@pytest.mark.parametrize('prefix, cameras, transport, frames', [
+    ('/six', 6, 'compressed', 3),       # nuScenes rig, JPEG
+    ('/eight', 8, 'raw', 2),            # nuPlan rig, raw rgb8/bgr8 with padded rows
+])
+def test_every_output_equals_the_library(rig_factory, waiter, prefix, cameras, transport,
+                                         frames):
+    rig, node = rig_factory(prefix, cameras, transport)
     reference = Session(node.settings)
-    rng = np.random.default_rng(0)
+    rng = np.random.default_rng(cameras)
     sets = []
-    for k in range(3):
-        sets.append(payload_messages(rig, 'compressed', (100 + k) * NS // 2, rng))
+    for k in range(frames):
+        sets.append(payload_messages(rig, transport, (100 + k) * NS // 2, rng))
         assert waiter(lambda: len(rig.received['trajectory']) > k, 60)
     check_outputs(rig, node, reference, sets, waiter)
-    assert waiter(lambda: any(d.status[0].name == 'dvgt2: pipeline' for d in rig.diagnostics), 5)
-    values = {kv.key: kv.value for kv in rig.diagnostics[-1].status[0].values}
-    assert values['device'] == 'cpu' and values['frames_published'] == '3'
+
+    def latest():
+        return {kv.key: kv.value for kv in rig.diagnostics[-1].status[0].values} if (
+            rig.diagnostics) else {}
+    assert waiter(lambda: latest().get('frames_published') == str(frames), 5)   # 1 Hz
+    values = latest()
+    assert rig.diagnostics[-1].status[0].name == 'dvgt2: pipeline'
+    assert values['device'] == 'cpu'
+    assert values['images_received_per_camera'] == str([frames] * cameras)
     assert 'latency_ms.model' in values and 'UNTRAINED' in rig.diagnostics[-1].status[0].message
-
-
-def test_eight_raw_cameras_with_row_padding(rig_factory, waiter):
-    rig, node = rig_factory('/eight', 8, 'raw')
-    reference = Session(node.settings)
-    rng = np.random.default_rng(1)
-    sets = []
-    for k in range(2):
-        sets.append(payload_messages(rig, 'raw', (200 + k) * NS // 2, rng))
-        assert waiter(lambda: len(rig.received['trajectory']) > k, 60)
-    check_outputs(rig, node, reference, sets, waiter)
 
 
 def test_camera_dropout_corrupt_image_and_time_jump(rig_factory, waiter):
@@ -198,11 +198,11 @@ def test_camera_dropout_corrupt_image_and_time_jump(rig_factory, waiter):
     rig.received = {k: v[1:] for k, v in rig.received.items()}
     reference.stream.reset()
     check_outputs(rig, node, reference, [after_jump], waiter)
-    values = {}
-    assert waiter(lambda: bool(values.update({kv.key: kv.value for kv in rig.diagnostics[-1]
-                                              .status[0].values}) or True) and
-                  values.get('frames_rejected_input') == '1', 5)
-    assert values['stream_resets'] == '1'
+
+    def latest():
+        return {kv.key: kv.value for kv in rig.diagnostics[-1].status[0].values}
+    assert waiter(lambda: latest().get('frames_rejected_input') == '1'
+                  and latest().get('stream_resets') == '1', 5)
     assert waiter(lambda: 'no images from' in rig.diagnostics[-1].status[0].message, 5)
 
 

@@ -1,0 +1,16 @@
+# Copyright 2026 The dvgt2_ros Authors
+# SPDX-License-Identifier: Apache-2.0
+#
+# Source me after scripts/setup.sh: the venv, the colcon install space, DDS kept on this host.
+#   source scripts/env.sh
+_dvgt2_root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+# the generated setup scripts read unset variables: source them without nounset
+_dvgt2_nounset=$([[ $- == *u* ]] && echo 1 || true)
+set +u
+# shellcheck disable=SC1091
+source "$_dvgt2_root/.venv/bin/activate"
+# shellcheck disable=SC1091
+source "$_dvgt2_root/install/setup.bash"
+[[ -n $_dvgt2_nounset ]] && set -u
+export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+unset ROS_LOCALHOST_ONLY _dvgt2_nounset _dvgt2_root
