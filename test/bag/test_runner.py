@@ -101,9 +101,13 @@ def test_runner_output_equals_the_node_output(scene_bag, tmp_path):
     spin.start()
     try:
         params = load_params_yaml(ROOT / 'config' / 'nuscenes.yaml')
-        params.update(OVERRIDES, use_sim_time=True)
+        params.update(OVERRIDES, use_sim_time=True, warmup=True)
         node = Dvgt2Node(context=context, parameter_overrides=[
             Parameter(k, value=v) for k, v in params.items()])
+        # a keep-latest node drops a set that arrives while it is busy: play slowly enough that
+        # every 0.5 s frame gets at least four times what one frame takes here
+        frame_s = node.session.warm_up() / 1000.0
+        rate = min(0.3, 0.5 / (4.0 * frame_s))
         probe = Node('probe', context=context)
         live = {topic: [] for topic in CLASSES}
         reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
@@ -114,15 +118,14 @@ def test_runner_output_equals_the_node_output(scene_bag, tmp_path):
         for n in (node, probe, player_node):
             executor.add_node(n)
         cameras = [nuscenes_image_topic(c) for c in NUSCENES_CAMERAS]
-        # slow enough that the 1.3 s tiny-model frames never make the node drop a set
         player = BagPlayer(player_node, scene_bag, PlayOptions(
-            rate=0.15, topics=cameras + ['/ego/odom', '/ego/accel', '/ego/command'],
+            rate=rate, topics=cameras + ['/ego/odom', '/ego/accel', '/ego/command'],
             wait_for_subscribers=1, wait_timeout=20, wait_acked=5))
         deadline = time.monotonic() + 20
         while not all(node.count_publishers(t) for t in cameras) and time.monotonic() < deadline:
             time.sleep(0.05)
         player.play()
-        deadline = time.monotonic() + 60
+        deadline = time.monotonic() + 120
         while len(live['/dvgt2/trajectory']) < FRAMES and time.monotonic() < deadline:
             time.sleep(0.1)
         assert node.slot.replaced == 0, 'the node dropped a frame; the comparison needs all'
