@@ -168,3 +168,16 @@ def test_bad_frames_are_rejected_with_the_reason(model, clip):
         StreamOptions(mode='sideways')
     stream.reset()
     assert stream.step(Frame(images=torch.rand(VIEWS, 3, 48, 48))).index == 0
+
+
+def test_bfloat16_autocast_keeps_heads_in_fp32_and_the_cache_in_bf16(model, clip):
+    fp32, _ = run(model, clip[:3], window=2)
+    bf16, stream = run(model, clip[:3], window=2, dtype='bfloat16')
+    assert stream.state.kv.keys.dtype == torch.bfloat16
+    assert stream.cache_bytes == model.kv_cache_bytes(
+        VIEWS, HEIGHT, WIDTH, frames=2, dtype=torch.bfloat16) + stream.state.ego.nbytes
+    for a, b in zip(fp32, bf16):
+        assert b.raw['points'].dtype == torch.float32 and np.isfinite(b.points).all()
+        # bf16 matmuls move the outputs a little (the golden README saw up to 0.05 on points)
+        scale = np.abs(a.raw['points'].numpy()).max()
+        assert np.abs(a.raw['points'].numpy() - b.raw['points'].numpy()).max() < 0.1 * scale
