@@ -14,6 +14,7 @@ import math
 
 from builtin_interfaces.msg import Duration, Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from dvgt2_ros.bag.writer import matrix_to_quat, yaw_to_quat
 from dvgt2_ros.runtime.clouds import CLOUD_DTYPE, CLOUD_FIELDS
 from dvgt2_ros.runtime.pipeline import PipelineResult
 from geometry_msgs.msg import Point, Pose, PoseStamped, Quaternion, TransformStamped
@@ -58,29 +59,14 @@ def to_ns(stamp: Time) -> int:
 
 def yaw_quaternion(yaw: float) -> Quaternion:
     """Rotation about +z."""
-    return Quaternion(x=0.0, y=0.0, z=math.sin(yaw / 2), w=math.cos(yaw / 2))
+    w, x, y, z = yaw_to_quat(yaw)
+    return Quaternion(x=float(x), y=float(y), z=float(z), w=float(w))
 
 
 def matrix_quaternion(rotation: np.ndarray) -> Quaternion:
-    """3x3 rotation -> unit quaternion (w >= 0), numerically stable for every rotation."""
-    m = rotation
-    trace = m[0, 0] + m[1, 1] + m[2, 2]
-    if trace > 0:
-        s = 2.0 * math.sqrt(trace + 1.0)
-        q = (0.25 * s, (m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s)
-    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
-        s = 2.0 * math.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2])
-        q = ((m[2, 1] - m[1, 2]) / s, 0.25 * s, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s)
-    elif m[1, 1] > m[2, 2]:
-        s = 2.0 * math.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2])
-        q = ((m[0, 2] - m[2, 0]) / s, (m[0, 1] + m[1, 0]) / s, 0.25 * s, (m[1, 2] + m[2, 1]) / s)
-    else:
-        s = 2.0 * math.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1])
-        q = ((m[1, 0] - m[0, 1]) / s, (m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s)
-    w, x, y, z = q
-    norm = math.sqrt(w * w + x * x + y * y + z * z)
-    sign = 1.0 if w >= 0 else -1.0
-    return Quaternion(x=sign * x / norm, y=sign * y / norm, z=sign * z / norm, w=sign * w / norm)
+    """3x3 rotation -> unit geometry_msgs/Quaternion (w >= 0)."""
+    w, x, y, z = matrix_to_quat(rotation)
+    return Quaternion(x=float(x), y=float(y), z=float(z), w=float(w))
 
 
 def matrix_pose(transform: np.ndarray) -> Pose:
