@@ -134,10 +134,20 @@ class DPTHead(nn.Module):
             nn.Conv2d(out_channels[3], out_channels[3], 3, stride=2, padding=1),
         ])
         self.scratch = Scratch(tuple(out_channels), features)
+        # The embeddings depend only on the map size: built once per size, kept on the device
+        # (at full size they are 5 maps, up to 128 x 288 x 512, ~0.27 s of fp64 CPU work).
+        self._embeddings: dict[tuple, torch.Tensor] = {}
 
     def _add_position(self, x: torch.Tensor, aspect: float) -> torch.Tensor:
-        emb = uv_embedding(x.shape[1], x.shape[2], x.shape[3], aspect)
-        return x + 0.1 * emb.to(device=x.device, dtype=x.dtype)[None]
+        key = (*x.shape[1:], aspect, x.device, x.dtype)
+        emb = self._embeddings.get(key)
+        if emb is None:
+            if len(self._embeddings) > 32:
+                self._embeddings.clear()
+            emb = 0.1 * uv_embedding(x.shape[1], x.shape[2], x.shape[3], aspect).to(
+                device=x.device, dtype=x.dtype)[None]
+            self._embeddings[key] = emb
+        return x + emb
 
     def forward(self, group_outputs: list[torch.Tensor | None], image_hw: tuple[int, int],
                 patch_start_idx: int) -> tuple[torch.Tensor, torch.Tensor]:
