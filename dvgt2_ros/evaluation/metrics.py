@@ -1,6 +1,6 @@
 # Copyright 2026 The dvgt2_ros Authors
 # SPDX-License-Identifier: Apache-2.0
-"""Metrics of the DVGT-2 paper in plain numpy/scipy (no torch, no ROS).
+"""Metrics of the DVGT-2 paper in numpy/scipy (no ROS; the pose chaining is the model's own).
 
 Tracks (see ``shared/docs/datasets.md`` §1.5, §2.5, §3 and ``dvgt2_architecture.md`` §8):
 
@@ -31,8 +31,10 @@ import numbers
 from pathlib import Path
 
 from dvgt2_ros.evaluation.errors import EvaluationError
+from dvgt2_ros.model.postprocess import accumulate_poses
 import numpy as np
 from scipy.spatial import cKDTree
+import torch
 
 # Ego footprint of the ST-P3 / UniAD / OmniDrive collision check (nuScenes Renault Zoe).
 EGO_LENGTH_M = 4.084
@@ -415,14 +417,11 @@ def accumulate_poses_to_first_frame(rel_poses):
     rel = _poses(rel_poses, 'rel_poses')
     if rel.shape[0] == 0:
         raise EvaluationError('rel_poses must hold at least one frame, got shape (0, 4, 4)')
-    out = np.empty_like(rel)
-    out[0] = np.eye(4)
-    for t in range(1, rel.shape[0]):
-        try:
-            out[t] = out[t - 1] @ np.linalg.inv(rel[t])
-        except np.linalg.LinAlgError:
-            raise EvaluationError(f'rel_poses[{t}] is singular: {rel[t].tolist()!r}') from None
-    return out
+    try:
+        return accumulate_poses(torch.from_numpy(rel)).numpy()   # the model's own rule
+    except torch.linalg.LinAlgError:
+        t = next(t for t in range(1, rel.shape[0]) if np.linalg.matrix_rank(rel[t]) < 4)
+        raise EvaluationError(f'rel_poses[{t}] is singular: {rel[t].tolist()!r}') from None
 
 
 def accumulate_to_first_frame(rel_poses, local_points):
