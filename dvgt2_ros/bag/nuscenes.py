@@ -74,6 +74,18 @@ _RANK = {TF_STATIC: 0, TF: 1, DATASET_FRAME: 2, EGO_ODOM: 3, EGO_ACCEL: 4, EGO_C
          GT_EGO_FUTURE: 6, GT_BOXES: 7, LIDAR_POINTS: 9}
 
 
+def read_json_list(path: Path, what: str) -> list:
+    """Load a JSON file that must hold a list; BagError names the file and what it is."""
+    try:
+        with open(path, encoding='utf-8') as f:
+            rows = json.load(f)
+    except (OSError, ValueError) as err:
+        raise BagError(f'{str(path)!r}: cannot read {what}: {err}') from err
+    if not isinstance(rows, list):
+        raise BagError(f'{str(path)!r}: {what} is not a JSON list')
+    return rows
+
+
 class NuScenesTables:
     """The 13 JSON tables of one nuScenes version, indexed by token.
 
@@ -98,13 +110,7 @@ class NuScenesTables:
             path = table_dir / f'{name}.json'
             if not path.is_file():
                 raise BagError(f'{str(path)!r}: missing table {name!r}')
-            try:
-                with open(path, encoding='utf-8') as f:
-                    rows = json.load(f)
-            except (OSError, ValueError) as err:
-                raise BagError(f'{str(path)!r}: cannot read table {name!r}: {err}') from err
-            if not isinstance(rows, list):
-                raise BagError(f'{str(path)!r}: table {name!r} is not a JSON list')
+            rows = read_json_list(path, f'table {name!r}')
             index = {}
             for i, rec in enumerate(rows):
                 if not isinstance(rec, dict) or 'token' not in rec:
@@ -323,13 +329,7 @@ def load_can_pose(dataroot, scene_name: str) -> tuple:
     path = Path(dataroot) / 'can_bus' / f'{scene_name}_pose.json'
     if not path.is_file():
         return None, f'{str(path)!r} does not exist'
-    try:
-        with open(path, encoding='utf-8') as f:
-            messages = json.load(f)
-    except (OSError, ValueError) as err:
-        raise BagError(f'{str(path)!r}: cannot read CAN pose messages: {err}') from err
-    if not isinstance(messages, list):
-        raise BagError(f'{str(path)!r}: CAN pose file is not a JSON list')
+    messages = read_json_list(path, 'CAN pose messages')
     for i, msg in enumerate(messages):
         for key, size in (('utime', None), ('vel', 3), ('accel', 3), ('rotation_rate', 3)):
             if not isinstance(msg, dict) or key not in msg:

@@ -72,7 +72,7 @@ from dvgt2_ros.bag import topics as bag_topics
 from dvgt2_ros.bag.errors import BagError
 from dvgt2_ros.bag.runner import parse_overrides
 from dvgt2_ros.bag.runner import run as run_bag
-from dvgt2_ros.bag.writer import invert_transform, quat_to_matrix, time_to_ns, typestore
+from dvgt2_ros.bag.writer import invert_transform, time_to_ns, transform_matrix, typestore
 from dvgt2_ros.evaluation import metrics
 from dvgt2_ros.evaluation.errors import EvaluationError
 from dvgt2_ros.evaluation.plots import plot_depth_error, plot_trajectory
@@ -196,10 +196,8 @@ RESULT_KEYS = ('stamp_ns', 'camera_stamps_ns', 'index', 'trajectory', 'pose')
 
 def _matrix(translation, rotation) -> np.ndarray:
     """Return the 4x4 transform of a ROS translation (Vector3 / Point) and quaternion."""
-    out = np.eye(4)
-    out[:3, :3] = quat_to_matrix([rotation.w, rotation.x, rotation.y, rotation.z])
-    out[:3, 3] = [translation.x, translation.y, translation.z]
-    return out
+    return transform_matrix([translation.x, translation.y, translation.z],
+                            [rotation.w, rotation.x, rotation.y, rotation.z])
 
 
 def _frame(frame_id: str) -> str:
