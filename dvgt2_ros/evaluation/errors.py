@@ -2,6 +2,8 @@
 # SPDX-License-Identifier: Apache-2.0
 """The one exception type of the evaluation package."""
 
+from dvgt2_ros.errors import Dvgt2Error
 
-class EvaluationError(Exception):
+
+class EvaluationError(Dvgt2Error):
     """Inputs to a metric or to the evaluation command are inconsistent (the value is named)."""

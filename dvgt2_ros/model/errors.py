@@ -2,6 +2,8 @@
 # SPDX-License-Identifier: Apache-2.0
 """The one exception type of the model package."""
 
+from dvgt2_ros.errors import Dvgt2Error
 
-class ModelError(Exception):
+
+class ModelError(Dvgt2Error):
     """Bad model input, configuration or checkpoint; the message names the offending value."""

@@ -1,23 +1,17 @@
 # Copyright 2026 The dvgt2_ros Authors
 # SPDX-License-Identifier: Apache-2.0
-"""From raw head outputs to geometry: mode selection, pose decoding, accumulation, conventions.
+"""From raw head outputs to geometry: mode selection, pose decoding and accumulation.
 
-Conventions:
-    RDF   the model's ego frame (OpenCV): x right, y down, z forward; trajectories are
-          (right, forward, heading_rdf).
-    FLU   REP-103 base_link: x forward, y left, z up; trajectories are (x, y, yaw) with
-          x = forward, y = -right, yaw = -heading_rdf (NAVSIM's convention too).
-Model units are 10 m (targets were scaled by gt_scale_factor = 0.1); divide by it for metres.
-Poses are 4x4 homogeneous matrices; `T_a_b` maps coordinates in frame b into frame a.
+The frame conventions (RDF model frame, FLU base_link) and their conversions live in
+`dvgt2_ros.geometry`. Model units are 10 m (targets were scaled by gt_scale_factor = 0.1);
+divide by it for metres. Poses are 4x4 homogeneous matrices; `T_a_b` maps coordinates in
+frame b into frame a.
 """
 
 from __future__ import annotations
 
-import numpy as np
+from dvgt2_ros.geometry import transform_points
 import torch
-
-#: Rotation taking RDF coordinates to FLU coordinates: (x, y, z)_flu = (z, -x, -y)_rdf.
-RDF_TO_FLU = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
 
 
 def pose_encoding_to_matrix(encoding: torch.Tensor) -> torch.Tensor:
@@ -55,42 +49,6 @@ def top_trajectories(traj_reg: torch.Tensor, traj_cls: torch.Tensor, k: int = 3
     return traj_reg.gather(-3, index[..., None, None].expand(shape)), logits, index
 
 
-def trajectory_rdf_to_flu(traj: np.ndarray | torch.Tensor):
-    """(right, forward, heading_rdf) [..., 3] -> (x, y, yaw) FLU [..., 3]."""
-    stack = np.stack if isinstance(traj, np.ndarray) else torch.stack
-    return stack((traj[..., 1], -traj[..., 0], -traj[..., 2]), -1)
-
-
-def trajectory_flu_to_rdf(traj: np.ndarray | torch.Tensor):
-    """Inverse of `trajectory_rdf_to_flu`."""
-    stack = np.stack if isinstance(traj, np.ndarray) else torch.stack
-    return stack((-traj[..., 1], traj[..., 0], -traj[..., 2]), -1)
-
-
-def points_rdf_to_flu(points: np.ndarray) -> np.ndarray:
-    """[..., 3] RDF -> FLU: (z, -x, -y)."""
-    return np.stack((points[..., 2], -points[..., 0], -points[..., 1]), axis=-1)
-
-
-def points_flu_to_rdf(points: np.ndarray) -> np.ndarray:
-    """[..., 3] FLU -> RDF: (-y, -z, x)."""
-    return np.stack((-points[..., 1], -points[..., 2], points[..., 0]), axis=-1)
-
-
-def pose_rdf_to_flu(pose: np.ndarray) -> np.ndarray:
-    """Express a transform between two RDF ego frames [..., 4, 4] between the FLU frames."""
-    change = np.eye(4)
-    change[:3, :3] = RDF_TO_FLU
-    return change @ pose @ change.T
-
-
-def pose_flu_to_rdf(pose: np.ndarray) -> np.ndarray:
-    """Inverse of `pose_rdf_to_flu`."""
-    change = np.eye(4)
-    change[:3, :3] = RDF_TO_FLU
-    return change.T @ pose @ change
-
-
 def accumulate_poses(relative: torch.Tensor) -> torch.Tensor:
     """T_{t<-t-1} [..., T, 4, 4] -> T_{0<-t} [..., T, 4, 4] (the official accumulation).
 
@@ -104,16 +62,8 @@ def accumulate_poses(relative: torch.Tensor) -> torch.Tensor:
     return torch.stack(out, dim=-3)
 
 
-def transform_points(transform: torch.Tensor, points: torch.Tensor) -> torch.Tensor:
-    """Apply [..., 4, 4] to points [..., N1, ..., 3] that share the transform's leading dims."""
-    extra = points.dim() - transform.dim() + 1
-    rot = transform[..., :3, :3].reshape(*transform.shape[:-2], *([1] * extra), 3, 3)
-    trans = transform[..., :3, 3].reshape(*transform.shape[:-2], *([1] * extra), 3)
-    return (rot @ points[..., None]).squeeze(-1) + trans
-
-
 def points_in_first_frame(relative: torch.Tensor, points: torch.Tensor
                           ) -> tuple[torch.Tensor, torch.Tensor]:
     """Local pointmaps [B, T, ..., 3] into frame 0 with the accumulated poses [B, T, 4, 4]."""
     to_first = accumulate_poses(relative)
-    return to_first, transform_points(to_first, points)
+    return to_first, transform_points(points, to_first)

@@ -22,13 +22,13 @@ from dataclasses import dataclass, field
 import time
 from typing import Sequence
 
+from dvgt2_ros.geometry import (points_flu_to_rdf, points_rdf_to_flu, pose_flu_to_rdf,
+                                pose_rdf_to_flu, trajectory_flu_to_rdf, trajectory_rdf_to_flu)
 from dvgt2_ros.model.cache import EgoTokenWindow, FrameRingCache, GrowingKVCache, StreamState
 from dvgt2_ros.model.dvgt2 import DVGT2
 from dvgt2_ros.model.errors import ModelError
-from dvgt2_ros.model.postprocess import (best_pose_encoding, points_flu_to_rdf,
-                                         points_rdf_to_flu, pose_encoding_to_matrix,
-                                         pose_flu_to_rdf, pose_rdf_to_flu, top_trajectories,
-                                         trajectory_flu_to_rdf, trajectory_rdf_to_flu)
+from dvgt2_ros.model.postprocess import (best_pose_encoding, pose_encoding_to_matrix,
+                                         top_trajectories)
 from dvgt2_ros.model.preprocess import padded_uint8, resize_image, to_model_tensor
 import numpy as np
 import torch

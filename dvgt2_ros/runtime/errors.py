@@ -2,6 +2,8 @@
 # SPDX-License-Identifier: Apache-2.0
 """The one exception type of the runtime package."""
 
+from dvgt2_ros.errors import Dvgt2Error
 
-class RuntimeInputError(Exception):
+
+class RuntimeInputError(Dvgt2Error):
     """A camera message or setting cannot be used; the message names the topic and the value."""

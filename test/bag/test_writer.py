@@ -10,7 +10,6 @@ from dvgt2_ros.bag import BagError
 from dvgt2_ros.bag import writer as w
 import numpy as np
 import pytest
-from scipy.spatial.transform import Rotation
 
 
 def _write_two(path, **kwargs):
@@ -116,23 +115,6 @@ def test_bad_options_and_misuse(tmp_path):
             bag.write('/x', w.make_string('a'), 1)
         with pytest.raises(BagError, match='negative log time'):
             bag.write('/x', w.make_uint8(1), -1)
-
-
-def test_quaternion_helpers_match_scipy():
-    rng = np.random.default_rng(0)
-    for q in rng.normal(size=(50, 4)):
-        q /= np.linalg.norm(q)
-        ref = Rotation.from_quat([q[1], q[2], q[3], q[0]]).as_matrix()
-        assert np.allclose(w.quat_to_matrix(q), ref)
-        back = w.matrix_to_quat(ref)
-        assert back[0] >= 0 and min(np.abs(back - q).max(), np.abs(back + q).max()) < 1e-9
-    assert w.quat_yaw(w.yaw_to_quat(0.7)) == pytest.approx(0.7)
-    mat = w.transform_matrix((1, 2, 3), w.yaw_to_quat(0.3))
-    assert np.allclose(w.invert_transform(mat) @ mat, np.eye(4))
-    with pytest.raises(BagError, match='invalid quaternion'):
-        w.quat_to_matrix((0, 0, 0, 0))
-    with pytest.raises(BagError, match='proper rotation'):
-        w.matrix_to_quat(np.diag([1.0, 1.0, -1.0]))
 
 
 def test_message_builders():

@@ -10,12 +10,12 @@ ones this package implements (README, "Deliberate differences from the official 
 
 import dataclasses
 
+from dvgt2_ros.geometry import trajectory_rdf_to_flu
 from dvgt2_ros.model import config_from_official, DVGT2
 from dvgt2_ros.model.cache import EgoTokenWindow, FrameRingCache, StreamState
 from dvgt2_ros.model.dvgt2 import DIFF_KEYS
 from dvgt2_ros.model.postprocess import (best_pose_encoding, points_in_first_frame,
-                                         pose_encoding_to_matrix, top_trajectories,
-                                         trajectory_rdf_to_flu)
+                                         pose_encoding_to_matrix, top_trajectories)
 from dvgt2_ros.model.preprocess import load_and_preprocess_images, preprocess_frame
 import numpy as np
 from PIL import Image

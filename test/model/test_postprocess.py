@@ -1,15 +1,12 @@
 # Copyright 2026 The dvgt2_ros Authors
 # SPDX-License-Identifier: Apache-2.0
-"""Pose decoding, accumulation and frame conventions on hand-made cases."""
+"""Pose decoding and accumulation on hand-made cases."""
 
 import math
 
 from dvgt2_ros.model.postprocess import (accumulate_poses, best_pose_encoding,
-                                         points_flu_to_rdf, points_in_first_frame,
-                                         points_rdf_to_flu, pose_encoding_to_matrix,
-                                         pose_flu_to_rdf, pose_rdf_to_flu, top_trajectories,
-                                         trajectory_flu_to_rdf, trajectory_rdf_to_flu)
-import numpy as np
+                                         points_in_first_frame, pose_encoding_to_matrix,
+                                         top_trajectories)
 import torch
 
 
@@ -45,25 +42,3 @@ def test_accumulation_of_a_straight_drive():
     points = torch.zeros(4, 2, 3)
     _, in_first = points_in_first_frame(relative[None], points[None])
     assert in_first[0, :, 0, 2].tolist() == [0.0, 1.0, 2.0, 3.0]
-
-
-def test_frame_conventions():
-    # RDF (right, down, forward) = (1, 2, 3) is FLU (forward, left, up) = (3, -1, -2)
-    assert points_rdf_to_flu(np.array([1.0, 2.0, 3.0])).tolist() == [3.0, -1.0, -2.0]
-    assert points_flu_to_rdf(np.array([3.0, -1.0, -2.0])).tolist() == [1.0, 2.0, 3.0]
-    # (right 1, forward 2, heading 0.5) is FLU (x 2, y -1, yaw -0.5)
-    traj = np.array([[1.0, 2.0, 0.5]])
-    assert trajectory_rdf_to_flu(traj).tolist() == [[2.0, -1.0, -0.5]]
-    assert np.array_equal(trajectory_flu_to_rdf(trajectory_rdf_to_flu(traj)), traj)
-    # a yaw to the left in FLU is a rotation about -y (up) in RDF
-    yaw = 0.3
-    flu = np.eye(4)
-    flu[:2, :2] = [[math.cos(yaw), -math.sin(yaw)], [math.sin(yaw), math.cos(yaw)]]
-    flu[:3, 3] = [2.0, 1.0, 0.5]
-    rdf = pose_flu_to_rdf(flu)
-    np.testing.assert_allclose(rdf[:3, 3], [-1.0, -0.5, 2.0])
-    point_rdf = np.array([0.3, -0.2, 4.0])
-    moved_rdf = rdf[:3, :3] @ point_rdf + rdf[:3, 3]
-    moved_flu = flu[:3, :3] @ points_rdf_to_flu(point_rdf) + flu[:3, 3]
-    np.testing.assert_allclose(points_rdf_to_flu(moved_rdf), moved_flu, atol=1e-12)
-    np.testing.assert_allclose(pose_rdf_to_flu(rdf), flu, atol=1e-12)

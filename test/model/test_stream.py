@@ -2,9 +2,9 @@
 # SPDX-License-Identifier: Apache-2.0
 """The streaming session on a tiny random-weight model: modes, invariances, memory, conventions."""
 
+from dvgt2_ros.geometry import points_flu_to_rdf
 from dvgt2_ros.model import DVGT2Config, ModelError
 from dvgt2_ros.model.dvgt2 import DIFF_KEYS
-from dvgt2_ros.model.postprocess import points_flu_to_rdf
 from dvgt2_ros.model.stream import DVGT2Stream, Frame, StreamOptions
 from dvgt2_ros.model.weights import load_model
 import numpy as np

@@ -1,0 +1,91 @@
+# Copyright 2026 The dvgt2_ros Authors
+# SPDX-License-Identifier: Apache-2.0
+"""The exit-code policy of every executable, in one place.
+
+    0    success
+    1    internal failure: a bug (traceback printed) or an environment failure such as a full
+         disk (one line)
+    2    usage or input error: a bad argument, parameter, file or value (one line naming it;
+         argparse's own usage errors exit 2 as well)
+    130  interrupted (Ctrl-C), 143 terminated (SIGTERM): partial outputs were removed
+
+Every `main()` wraps its work in `run_main(prog, body)`. Input errors are the package's
+`Dvgt2Error` family (each sub-package's own error type derives from it) and `UsageError`.
+It imports only the standard library and `dvgt2_ros.errors`, so every layer can use it.
+"""
+
+from __future__ import annotations
+
+import signal
+import sys
+import traceback
+from typing import Callable
+
+from dvgt2_ros.errors import Dvgt2Error
+
+EXIT_OK = 0
+EXIT_FAILURE = 1
+EXIT_USAGE = 2
+EXIT_INTERRUPTED = 130
+EXIT_TERMINATED = 143
+
+#: The longest error message printed (a quoted file can be huge); the rest is elided.
+MAX_MESSAGE_CHARS = 400
+
+
+class UsageError(Dvgt2Error):
+    """A command-line argument or combination of arguments that cannot be used."""
+
+
+class Terminated(BaseException):
+    """SIGTERM turned into an exception (like KeyboardInterrupt), so cleanup code runs."""
+
+
+def one_line(text: object, limit: int = MAX_MESSAGE_CHARS) -> str:
+    """Collapse whitespace and cap the length of an error message (the end is elided)."""
+    flat = ' '.join(str(text).split())
+    if len(flat) <= limit:
+        return flat
+    return f'{flat[:limit - 30]} ... ({len(flat)} characters)'
+
+
+def _raise_terminated(signum, frame):
+    raise Terminated()
+
+
+def run_main(prog: str, body: Callable[[], int | None]) -> int:
+    """Run an executable's body under the exit-code policy.
+
+    Args:
+        prog: the executable's name, prefixed to every message.
+        body: the work; returns its exit code (None counts as 0).
+
+    Returns:
+        The exit code (see the module docstring).
+    """
+    try:
+        previous = signal.signal(signal.SIGTERM, _raise_terminated)
+    except ValueError:  # not the main thread: leave signals alone
+        previous = None
+    try:
+        return body() or EXIT_OK
+    except Dvgt2Error as err:
+        print(f'{prog}: error: {one_line(err)}', file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print(f'{prog}: interrupted; incomplete output was removed', file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except Terminated:
+        print(f'{prog}: terminated; incomplete output was removed', file=sys.stderr)
+        return EXIT_TERMINATED
+    except OSError as err:
+        print(f'{prog}: failed: {one_line(err)}', file=sys.stderr)
+        return EXIT_FAILURE
+    except Exception:  # noqa: B902 - anything else is a bug: show where it happened
+        traceback.print_exc()
+        print(f'{prog}: internal error (a bug; please report it with the traceback above)',
+              file=sys.stderr)
+        return EXIT_FAILURE
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
