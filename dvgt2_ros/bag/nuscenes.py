@@ -38,18 +38,20 @@ import re
 import sys
 from typing import Callable, Optional
 
+from dvgt2_ros.bag.builders import make_accel, make_camera_info, make_compressed_image
+from dvgt2_ros.bag.builders import make_delete_all_marker, make_marker, make_marker_array
+from dvgt2_ros.bag.builders import make_odometry, make_path, make_point_cloud, make_string
+from dvgt2_ros.bag.builders import make_tf_message, make_transform, make_uint8
 from dvgt2_ros.bag.errors import BagError
 from dvgt2_ros.bag.topics import BASE_FRAME, camera_frame_id, camera_info_topic
 from dvgt2_ros.bag.topics import COMMAND_LEFT, COMMAND_RIGHT, COMMAND_STRAIGHT, COMMAND_UNKNOWN
 from dvgt2_ros.bag.topics import DATASET_FRAME, EGO_ACCEL, EGO_COMMAND, EGO_ODOM, GT_BOXES
 from dvgt2_ros.bag.topics import GT_EGO_FUTURE, LIDAR_POINTS, MAP_FRAME, NUSCENES_CAMERAS
 from dvgt2_ros.bag.topics import nuscenes_image_topic, TF, TF_STATIC
-from dvgt2_ros.bag.writer import add_output_arguments, BagWriter, json_ready, make_accel
-from dvgt2_ros.bag.writer import make_camera_info, make_compressed_image
-from dvgt2_ros.bag.writer import make_delete_all_marker, make_marker, make_marker_array
-from dvgt2_ros.bag.writer import make_odometry, make_path, make_point_cloud, make_string
-from dvgt2_ros.bag.writer import make_tf_message, make_transform, make_uint8, matrix_to_quat
-from dvgt2_ros.bag.writer import quat_to_matrix, run_cli
+from dvgt2_ros.bag.writer import add_output_arguments, BagWriter
+from dvgt2_ros.cli import run_main
+from dvgt2_ros.geometry import matrix_to_quat, quat_to_matrix
+from dvgt2_ros.json_io import plain
 import numpy as np
 from tqdm import tqdm
 
@@ -641,7 +643,7 @@ def plan_scene(tables: NuScenesTables, scene_name: str, *, sweeps: bool = False,
             'annotations': len(anns),
         }
         frame_infos.append(info)
-        text = json.dumps(json_ready(info), sort_keys=True)
+        text = json.dumps(plain(info), sort_keys=True)
         plan.add(t_ns, DATASET_FRAME, lambda s=text: make_string(s))
         plan.add(t_ns, EGO_ODOM, lambda t=t_ns, f=f, lin=lin, ang=ang: make_odometry(
             t, MAP_FRAME, BASE_FRAME, f.translation, matrix_to_quat(f.rotation), lin, ang))
@@ -795,7 +797,7 @@ def main(argv: Optional[list] = None) -> int:
         print(f'converted {len(reports)} scene(s) into {args.out}')
         return 0
 
-    return run_cli('nuscenes_to_bag', body)
+    return run_main('nuscenes_to_bag', body)
 
 
 if __name__ == '__main__':

@@ -36,16 +36,19 @@ import pickle
 import sys
 from typing import Callable, Optional
 
+from dvgt2_ros.bag.builders import make_accel, make_camera_info, make_compressed_image
+from dvgt2_ros.bag.builders import make_odometry, make_path, make_string, make_tf_message
+from dvgt2_ros.bag.builders import make_transform, make_uint8
 from dvgt2_ros.bag.errors import BagError
 from dvgt2_ros.bag.topics import BASE_FRAME, camera_frame_id, camera_info_topic
 from dvgt2_ros.bag.topics import COMMAND_LEFT, COMMAND_RIGHT, COMMAND_STRAIGHT, COMMAND_UNKNOWN
 from dvgt2_ros.bag.topics import DATASET_FRAME, EGO_ACCEL, EGO_COMMAND, EGO_ODOM
 from dvgt2_ros.bag.topics import GT_EGO_FUTURE, MAP_FRAME, OPENSCENE_CAMERAS
 from dvgt2_ros.bag.topics import openscene_image_topic, TF, TF_STATIC
-from dvgt2_ros.bag.writer import add_output_arguments, BagWriter, json_ready, make_accel
-from dvgt2_ros.bag.writer import make_camera_info, make_compressed_image, make_odometry
-from dvgt2_ros.bag.writer import make_path, make_string, make_tf_message, make_transform
-from dvgt2_ros.bag.writer import make_uint8, matrix_to_quat, quat_to_matrix, run_cli
+from dvgt2_ros.bag.writer import add_output_arguments, BagWriter
+from dvgt2_ros.cli import run_main
+from dvgt2_ros.geometry import matrix_to_quat, quat_to_matrix
+from dvgt2_ros.json_io import plain
 import numpy as np
 from PIL import Image, UnidentifiedImageError
 from tqdm import tqdm
@@ -304,7 +307,7 @@ def plan_log(data_root, split: str, log_name: str) -> tuple:
             'future_tokens': [log.frames[i + s + 1]['token'] for s in range(len(futures))],
         }
         infos.append(info)
-        text = json.dumps(json_ready(info), sort_keys=True)
+        text = json.dumps(plain(info), sort_keys=True)
         add(t_ns, TF, lambda t=t_ns, tr=trans, q=quat: make_tf_message(
             [make_transform(t, MAP_FRAME, BASE_FRAME, tr, q)]))
         add(t_ns, DATASET_FRAME, lambda s=text: make_string(s))
@@ -442,7 +445,7 @@ def main(argv: Optional[list] = None) -> int:
         print(f'converted {len(reports)} log(s) into {args.out}')
         return 0
 
-    return run_cli('openscene_to_bag', body)
+    return run_main('openscene_to_bag', body)
 
 
 if __name__ == '__main__':

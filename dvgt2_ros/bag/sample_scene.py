@@ -37,7 +37,8 @@ from typing import Optional
 
 from dvgt2_ros.bag.errors import BagError
 from dvgt2_ros.bag.topics import NUSCENES_CAMERAS
-from dvgt2_ros.bag.writer import matrix_to_quat, quat_to_matrix, run_cli, yaw_to_quat
+from dvgt2_ros.cli import run_main
+from dvgt2_ros.geometry import matrix_to_quat, quat_to_matrix, yaw_to_quat
 import numpy as np
 from PIL import Image
 from tqdm import tqdm
@@ -668,7 +669,7 @@ def main(argv: Optional[list] = None) -> int:
               f'{scene.version} --out <bag folder>')
         return 0
 
-    return run_cli('make_sample_scene', body)
+    return run_main('make_sample_scene', body)
 
 
 if __name__ == '__main__':

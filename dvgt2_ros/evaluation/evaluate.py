@@ -6,7 +6,7 @@
              --out DIR [--results-npz existing.npz]
 
 For every bag (a folder of bags means every sub-folder holding a ``metadata.yaml``) the node's
-pipeline is run offline with :func:`dvgt2_ros.bag.runner.run` (point maps kept), or the per-frame
+pipeline is run offline with :func:`dvgt2_ros.ros.runner.run` (point maps kept), or the per-frame
 results of an earlier ``run_bag --npz ... --npz-points`` are read, and each scene is scored
 against the ground truth the converters wrote (topic names in :mod:`dvgt2_ros.bag.topics`):
 
@@ -70,14 +70,15 @@ from typing import Optional
 
 from dvgt2_ros.bag import topics as bag_topics
 from dvgt2_ros.bag.errors import BagError
-from dvgt2_ros.bag.runner import parse_overrides
-from dvgt2_ros.bag.runner import run as run_bag
-from dvgt2_ros.bag.writer import invert_transform, time_to_ns, transform_matrix, typestore
+from dvgt2_ros.bag.typestore import typestore
 from dvgt2_ros.evaluation import metrics
 from dvgt2_ros.evaluation.errors import EvaluationError
 from dvgt2_ros.evaluation.plots import plot_depth_error, plot_trajectory
+from dvgt2_ros.geometry import invert_transform, stamp_to_ns, transform_matrix
 from dvgt2_ros.model.errors import ModelError
 from dvgt2_ros.model.preprocess import TARGET_SIZE, target_size
+from dvgt2_ros.ros.runner import parse_overrides
+from dvgt2_ros.ros.runner import run as run_bag
 from dvgt2_ros.runtime.errors import RuntimeInputError
 from dvgt2_ros.runtime.settings import load_params_yaml, Settings, settings_from_mapping
 import numpy as np
@@ -471,13 +472,13 @@ def read_ground_truth(bag: Path, camera_topics) -> GroundTruth:
                         if topic == bag_topics.TF_STATIC:
                             gt.static[child] = (parent, matrix)
                         elif (parent, child) == (bag_topics.MAP_FRAME, bag_topics.BASE_FRAME):
-                            ego.append((time_to_ns(tf.header.stamp), matrix))
+                            ego.append((stamp_to_ns(tf.header.stamp), matrix))
                 elif topic == bag_topics.GT_EGO_FUTURE:
                     poses = [_matrix(p.pose.position, p.pose.orientation) for p in msg.poses]
                     poses = np.stack(poses) if poses else np.zeros((0, 4, 4))
                     futures.append(FuturePath(
-                        stamp_ns=time_to_ns(msg.header.stamp),
-                        stamps_ns=np.array([time_to_ns(p.header.stamp) for p in msg.poses],
+                        stamp_ns=stamp_to_ns(msg.header.stamp),
+                        stamps_ns=np.array([stamp_to_ns(p.header.stamp) for p in msg.poses],
                                            dtype=np.int64),
                         xyz=poses[:, :3, 3], yaw=_yaw(poses[:, :3, :3])))
                 elif topic == bag_topics.GT_BOXES:
@@ -485,13 +486,13 @@ def read_ground_truth(bag: Path, camera_topics) -> GroundTruth:
                              and m.type == marker_cls.CUBE and m.ns.startswith(VEHICLE_PREFIX)]
                     matrices = [_matrix(m.pose.position, m.pose.orientation) for m in cubes]
                     matrices = np.stack(matrices) if matrices else np.zeros((0, 4, 4))
-                    stamp = (time_to_ns(msg.markers[0].header.stamp) if msg.markers
+                    stamp = (stamp_to_ns(msg.markers[0].header.stamp) if msg.markers
                              else log_ns)
                     boxes.append((stamp, Boxes(
                         centres=matrices[:, :3, 3], rotations=matrices[:, :3, :3],
                         sizes=np.array([[m.scale.x, m.scale.y] for m in cubes]).reshape(-1, 2))))
                 elif topic == bag_topics.LIDAR_POINTS:
-                    sweeps.append(Sweep(time_to_ns(msg.header.stamp),
+                    sweeps.append(Sweep(stamp_to_ns(msg.header.stamp),
                                         _frame(msg.header.frame_id), _cloud_xyz(msg, where)))
                 elif topic == bag_topics.DATASET_FRAME:
                     try:
@@ -504,7 +505,7 @@ def read_ground_truth(bag: Path, camera_topics) -> GroundTruth:
                     model = CameraModel(_frame(msg.header.frame_id), int(msg.width),
                                         int(msg.height), k, np.asarray(msg.d, np.float64))
                     cameras.setdefault(info_topics[topic], []).append(
-                        (time_to_ns(msg.header.stamp), model))
+                        (stamp_to_ns(msg.header.stamp), model))
     except (AnyReaderError, OSError, BagError) as exc:
         raise EvaluationError(f'cannot read bag {str(bag)!r}: {exc}') from None
     except (KeyError, AttributeError, ValueError) as exc:
@@ -541,7 +542,7 @@ def read_ground_truth(bag: Path, camera_topics) -> GroundTruth:
 # ----------------------------------------------------------------------------------------------
 
 def load_results(path: Path, max_frames: int = 0) -> dict:
-    """Read a per-frame results npz of :func:`dvgt2_ros.bag.runner.run`.
+    """Read a per-frame results npz of :func:`dvgt2_ros.ros.runner.run`.
 
     Args:
         path: the .npz file.

@@ -14,7 +14,7 @@ import math
 
 from builtin_interfaces.msg import Duration, Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from dvgt2_ros.bag.writer import matrix_to_quat, yaw_to_quat
+from dvgt2_ros.geometry import matrix_to_quat, yaw_to_quat
 from dvgt2_ros.runtime.clouds import CLOUD_DTYPE, CLOUD_FIELDS
 from dvgt2_ros.runtime.pipeline import PipelineResult
 from geometry_msgs.msg import Point, Pose, PoseStamped, Quaternion, TransformStamped

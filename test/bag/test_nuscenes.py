@@ -408,7 +408,7 @@ def test_missing_jpeg_raises_and_leaves_no_bag(tmp_path, capsys):
     assert not out.exists() or not any(out.iterdir())
     rc = nus.main(['--dataroot', str(root), '--out', str(out), '--no-progress'])
     captured = capsys.readouterr()
-    assert rc == 1
+    assert rc == 2
     assert captured.err.count('\n') == 1 and victim.name in captured.err
     assert not out.exists() or not any(out.iterdir())
 

@@ -234,7 +234,7 @@ def test_missing_camera_or_key_raises(tmp_path, capsys):
     rc = osc.main(['--data-root', str(tmp_path), '--split', SPLIT, '--out',
                    str(tmp_path / 'bags'), '--no-progress'])
     err = capsys.readouterr().err
-    assert rc == 1 and "cams['CAM_B0'] has no key 'distortion'" in err
+    assert rc == 2 and "cams['CAM_B0'] has no key 'distortion'" in err
     assert err.count('\n') == 1
     assert not (tmp_path / 'bags').exists()
 

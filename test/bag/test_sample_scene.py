@@ -227,7 +227,7 @@ def test_cli(tmp_path, capsys):
     text = capsys.readouterr().out
     assert 'scene-0103: 2 key frames, 12 images (32x18), CAN bus: no' in text
     assert not (out / 'can_bus').exists()
-    assert ss.main(args) == 1
+    assert ss.main(args) == 2
     assert 'not empty' in capsys.readouterr().err
     assert ss.main(args + ['--overwrite', '--sweeps']) == 0
     assert len(list((out / 'sweeps' / 'CAM_FRONT').glob('*.jpg'))) == ss.SWEEPS_PER_GAP

@@ -16,9 +16,10 @@ from pathlib import Path
 import pickle
 
 from dvgt2_ros.bag import nuscenes, openscene
+from dvgt2_ros.bag.builders import make_string
 from dvgt2_ros.bag.sample_scene import make_sample_scene
 from dvgt2_ros.bag.topics import NUSCENES_CAMERAS, nuscenes_image_topic, OPENSCENE_CAMERAS
-from dvgt2_ros.bag.writer import BagWriter, make_string
+from dvgt2_ros.bag.writer import BagWriter
 from dvgt2_ros.evaluation import metrics
 from dvgt2_ros.evaluation.evaluate import CameraModel, main, model_intrinsics
 import numpy as np

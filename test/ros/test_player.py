@@ -1,6 +1,6 @@
 # Copyright 2026 The dvgt2_ros Authors
 # SPDX-License-Identifier: Apache-2.0
-"""Tests of dvgt2_ros.bag.player: tiny self-written bags played through real rclpy.
+"""Tests of dvgt2_ros.ros.player: tiny self-written bags played through real rclpy.
 
 DDS stays on this host: every rclpy context and every player subprocess runs with
 ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and a ROS_DOMAIN_ID of its own (41-49).
@@ -16,8 +16,8 @@ import threading
 import time
 
 from dvgt2_ros.bag import BagError
-from dvgt2_ros.bag.player import BagPlayer, main, parse_remap, plan_playback, PlayOptions
-from dvgt2_ros.bag.player import qos_from_offers
+from dvgt2_ros.ros.player import BagPlayer, main, parse_remap, plan_playback, PlayOptions
+from dvgt2_ros.ros.player import qos_from_offers
 import numpy as np
 import pytest
 import rclpy
@@ -225,7 +225,7 @@ def wait_until(predicate, timeout, step=0.02):
 
 def player_cli(domain, *args):
     """Start ``play_bag`` (the module's main) as a subprocess."""
-    return subprocess.Popen([sys.executable, '-m', 'dvgt2_ros.bag.player', *map(str, args)],
+    return subprocess.Popen([sys.executable, '-m', 'dvgt2_ros.ros.player', *map(str, args)],
                             cwd=ROOT, env=ros_env(domain), stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
 
@@ -335,7 +335,7 @@ def test_cli_errors_exit_2_naming_the_value(tmp_path):
     for args, text in (([bag, '--topics', '/nope'], "'/nope'"),
                        ([bag, '--remap', '/chatter=/talk'], "'/chatter=/talk'"),
                        ([tmp_path / 'missing'], 'missing')):
-        proc = subprocess.run([sys.executable, '-m', 'dvgt2_ros.bag.player', *map(str, args)],
+        proc = subprocess.run([sys.executable, '-m', 'dvgt2_ros.ros.player', *map(str, args)],
                               cwd=ROOT, env=ros_env(49), capture_output=True, text=True,
                               timeout=30)
         assert proc.returncode == 2, proc.stderr

@@ -22,8 +22,9 @@ from typing import Any
 
 from dvgt2_ros.bag import topics as bag_topics
 from dvgt2_ros.bag.errors import BagError
-from dvgt2_ros.bag.writer import add_output_arguments, BagWriter, run_cli, typestore
-from dvgt2_ros.model.errors import ModelError
+from dvgt2_ros.bag.typestore import typestore
+from dvgt2_ros.bag.writer import add_output_arguments, BagWriter
+from dvgt2_ros.cli import run_main
 from dvgt2_ros.ros import messages
 from dvgt2_ros.runtime.errors import RuntimeInputError
 from dvgt2_ros.runtime.images import CompressedImage, RawImage
@@ -242,23 +243,20 @@ def main(argv: list[str] | None = None) -> int:
         return 2
 
     def body() -> int:
-        try:
-            values = load_params_yaml(args.params_file)
-            values.update(parse_overrides(args.param))
-            values.pop('use_sim_time', None)
-            settings = settings_from_mapping(values)
-            counts = run(args.bag, settings, args.out, args.npz, storage=args.storage,
-                         compress=args.compress, overwrite=args.overwrite,
-                         keep_points=args.npz_points, max_frames=args.max_frames,
-                         progress=not args.no_progress)
-        except (RuntimeInputError, ModelError) as exc:
-            raise BagError(str(exc)) from None
+        values = load_params_yaml(args.params_file)
+        values.update(parse_overrides(args.param))
+        values.pop('use_sim_time', None)
+        settings = settings_from_mapping(values)
+        counts = run(args.bag, settings, args.out, args.npz, storage=args.storage,
+                     compress=args.compress, overwrite=args.overwrite,
+                     keep_points=args.npz_points, max_frames=args.max_frames,
+                     progress=not args.no_progress)
         print(f'run_bag: {counts["frames"]} frames from {counts["messages"]} messages '
               f'({counts["rejected"]} rejected, {counts["resets"]} stream resets)'
               + (f' -> {args.out}' if args.out else '') + (f', {args.npz}' if args.npz else ''))
         return 0
 
-    return run_cli('run_bag', body)
+    return run_main('run_bag', body)
 
 
 if __name__ == '__main__':

@@ -8,13 +8,13 @@ import threading
 import time
 
 from dvgt2_ros.bag import nuscenes
-from dvgt2_ros.bag.player import BagPlayer, PlayOptions
-from dvgt2_ros.bag.runner import main as run_bag_main
-from dvgt2_ros.bag.runner import output_topic, run
 from dvgt2_ros.bag.sample_scene import make_sample_scene
 from dvgt2_ros.bag.topics import NUSCENES_CAMERAS, nuscenes_image_topic
 from dvgt2_ros.ros import messages
 from dvgt2_ros.ros.dvgt2_node import Dvgt2Node
+from dvgt2_ros.ros.player import BagPlayer, PlayOptions
+from dvgt2_ros.ros.runner import main as run_bag_main
+from dvgt2_ros.ros.runner import output_topic, run
 from dvgt2_ros.runtime.settings import load_params_yaml, settings_from_mapping
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry, Path as PathMsg
@@ -149,7 +149,7 @@ def test_cli_errors(scene_bag, tmp_path, capsys):
     code = run_bag_main([str(scene_bag), '--params-file', params, '-p', 'device:=cpu',
                          '-p', 'camera_topics:=[/nope/image/compressed]', '--out',
                          str(tmp_path / 'x')])
-    assert code == 1 and "'/nope/image/compressed'" in capsys.readouterr().err
+    assert code == 2 and "'/nope/image/compressed'" in capsys.readouterr().err
     assert not (tmp_path / 'x').exists() and not any(p.name.startswith('.x')
                                                      for p in tmp_path.iterdir())
     assert os.listdir(tmp_path) == []

@@ -32,7 +32,6 @@ from __future__ import annotations
 
 import argparse
 from dataclasses import dataclass, field
-import functools
 import importlib
 import math
 from pathlib import Path
@@ -43,6 +42,7 @@ from typing import Callable, Mapping, Optional, Sequence
 
 from dvgt2_ros.bag.errors import BagError
 from dvgt2_ros.bag.topics import TF_STATIC
+from dvgt2_ros.bag.typestore import typestore
 import rclpy
 from rclpy.duration import Duration
 from rclpy.exceptions import InvalidTopicNameException
@@ -52,7 +52,6 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.validate_topic_name import validate_topic_name
 from rosbags.highlevel import AnyReader, AnyReaderError
 from rosbags.interfaces import ConnectionExtRosbag2, QosDurability, QosHistory, QosReliability
-from rosbags.typesys import get_typestore, Stores
 from rosgraph_msgs.msg import Clock
 from tqdm import tqdm
 
@@ -297,7 +296,7 @@ def plan_playback(bag: Path | str, options: Optional[PlayOptions] = None) -> Pla
     if path.suffix == '.bag':
         raise BagError(f'{str(path)!r} is a ROS 1 bag; convert it first (rosbags-convert)')
     try:
-        with AnyReader([path], default_typestore=_typestore()) as reader:
+        with AnyReader([path], default_typestore=typestore()) as reader:
             infos = reader.topics
             if not infos:
                 raise BagError(f'bag {str(path)!r} contains no topics')
@@ -497,7 +496,7 @@ class BagPlayer:
         output_of = {t.topic: t.output for t in self.plan.topics}
         began = time.monotonic()
         try:
-            with AnyReader([self.plan.bag], default_typestore=_typestore()) as reader:
+            with AnyReader([self.plan.bag], default_typestore=typestore()) as reader:
                 connections = [c for c in reader.connections if c.topic in by_topic]
                 pass_index = 0
                 while True:
@@ -591,12 +590,6 @@ class BagPlayer:
         """Raise ExternalShutdownException once rclpy's context is shut down (signal)."""
         if not self._node.context.ok():
             raise ExternalShutdownException()
-
-
-@functools.lru_cache(maxsize=1)
-def _typestore():
-    """Jazzy typestore, used only for bags that carry no message definitions."""
-    return get_typestore(Stores.ROS2_JAZZY)
 
 
 def _absolute(topic: str) -> str:
