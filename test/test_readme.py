@@ -1,12 +1,14 @@
 # Copyright 2026 The dvgt2_ros Authors
 # SPDX-License-Identifier: Apache-2.0
-"""The README stays true: its two commands exist and its tables list every parameter."""
+"""The README stays true: its two commands exist, its generated tables are current."""
 
 import ast
 from pathlib import Path
 import re
+import subprocess
+import sys
 
-from dvgt2_ros.runtime.settings import DECLARATIONS
+from dvgt2_ros.runtime.settings import markdown_table, PARAMETERS
 
 ROOT = Path(__file__).resolve().parents[1]
 README = (ROOT / 'README.md').read_text()
@@ -22,13 +24,20 @@ def test_the_two_fresh_machine_commands_come_first_and_exist():
     assert 'bash scripts/test.sh' in (ROOT / '.ci' / 'run').read_text()
 
 
-def test_every_parameter_is_in_the_parameter_table():
+def test_the_parameter_table_is_generated_from_the_declarations():
     table = README[README.index('### Parameters'):README.index('### Behaviour on bad input')]
-    row = re.compile(r'^\| `(\w+)` \| .*? \| (\w+) \|', re.M)
+    assert f'<!-- generated: parameters -->\n{markdown_table()}\n<!-- end: parameters -->' in table
+    row = re.compile(r'^\| `(\w+)` \| .*? \| .*? \| (\w+) \|', re.M)
     rows = {m.group(1): m.group(2) for m in row.finditer(table)}
-    assert set(rows) == set(DECLARATIONS)
-    for name, (_, _, read_only, _) in DECLARATIONS.items():
-        assert rows[name] == ('restart' if read_only else 'live'), name
+    assert list(rows) == [p.name for p in PARAMETERS]
+    for parameter in PARAMETERS:
+        assert rows[parameter.name] == ('live' if parameter.live else 'restart'), parameter.name
+
+
+def test_every_generated_section_is_current():
+    proc = subprocess.run([sys.executable, str(ROOT / 'scripts' / 'update_readme.py'), '--check'],
+                          capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
 
 
 def test_every_executable_is_documented():

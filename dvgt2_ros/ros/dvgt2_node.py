@@ -17,20 +17,23 @@ import threading
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from dvgt2_ros.cli import run_main, Terminated
+from dvgt2_ros.geometry import ns_to_s, stamp_to_ns
 from dvgt2_ros.model.errors import ModelError
 from dvgt2_ros.ros import messages, parameters
 from dvgt2_ros.runtime import settings as settings_table
-from dvgt2_ros.runtime.clouds import CloudFilter
 from dvgt2_ros.runtime.errors import RuntimeInputError
 from dvgt2_ros.runtime.images import CompressedImage, RawImage
 from dvgt2_ros.runtime.pipeline import LatestSlot
-from dvgt2_ros.runtime.session import Session
+from dvgt2_ros.runtime.session import pipeline_options, Session
+from dvgt2_ros.runtime.settings import NODE_NAME
 from geometry_msgs.msg import AccelStamped, PoseStamped
 from nav_msgs.msg import Odometry, Path
 from rcl_interfaces.msg import SetParametersResult
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import SubscriptionEventCallbacks
+from rclpy.exceptions import InvalidTopicNameException, ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -42,7 +45,6 @@ from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import UInt8
 from visualization_msgs.msg import MarkerArray
 
-NODE_NAME = 'dvgt2'
 RELIABLE_OUT = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
                           durability=DurabilityPolicy.VOLATILE,
                           history=HistoryPolicy.KEEP_LAST, depth=10)
@@ -81,7 +83,8 @@ class Dvgt2Node(Node):
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, messages.DIAGNOSTICS, 10)
         self.tf_broadcaster = self._make_tf_broadcaster()
         self._subscribe()
-        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_on_set_parameters_callback(self._validate_parameters)
+        self.add_post_set_parameters_callback(self._apply_parameters)
 
         self.stats = {'published': 0, 'decode_errors': 0, 'model_errors': 0, 'warnings': 0}
         self.latency_ms: dict[str, float] = {}
@@ -148,13 +151,13 @@ class Dvgt2Node(Node):
                                bool(msg.is_bigendian))
         else:
             payload = CompressedImage(msg.format, msg.data)
-        synced = self.pipeline.add_image(index, messages.to_ns(msg.header.stamp), payload)
+        synced = self.pipeline.add_image(index, stamp_to_ns(msg.header.stamp), payload)
         if synced is not None:
             self.slot.put(synced)
 
     def _on_odometry(self, msg: Odometry) -> None:
         twist = msg.twist.twist.linear
-        self.pipeline.update_odometry(messages.to_ns(msg.header.stamp), (twist.x, twist.y))
+        self.pipeline.update_odometry(stamp_to_ns(msg.header.stamp), (twist.x, twist.y))
 
     def _on_accel(self, msg: AccelStamped) -> None:
         self.pipeline.update_acceleration((msg.accel.linear.x, msg.accel.linear.y))
@@ -165,24 +168,22 @@ class Dvgt2Node(Node):
         except RuntimeInputError as exc:
             self.get_logger().warning(str(exc), throttle_duration_sec=5)
 
-    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
-        changes = {p.name: p.value for p in params}
-        for name, value in changes.items():
-            reason = settings_table.check(name, value)
-            if reason:
-                return SetParametersResult(successful=False, reason=reason)
-        current = self.pipeline.options.cloud_filter
+    def _validate_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        """On-set callback: accept the change only if the new settings are valid as a whole."""
+        changes = {p.name: p.value for p in params if p.name in settings_table.BY_NAME}
         try:
-            cloud_filter = CloudFilter(
-                stride=changes.get('points_stride', current.stride),
-                min_confidence=changes.get('points_min_conf', current.min_confidence),
-                max_range=changes.get('points_max_range', current.max_range))
+            settings_table.replace_settings(self.settings, changes)
         except RuntimeInputError as exc:
             return SetParametersResult(successful=False, reason=str(exc))
-        self.pipeline.set_cloud_filter(cloud_filter)
-        if 'sync_slop' in changes:
-            self.pipeline.set_sync_slop(float(changes['sync_slop']))
         return SetParametersResult(successful=True)
+
+    def _apply_parameters(self, params: list[Parameter]) -> None:
+        """Post-set callback: the change is accepted; apply the live ones to the pipeline."""
+        changes = {p.name: p.value for p in params if p.name in settings_table.BY_NAME}
+        if not changes:
+            return
+        self.settings = settings_table.replace_settings(self.settings, changes)
+        self.pipeline.reconfigure(pipeline_options(self.settings))
 
     # -- worker ----------------------------------------------------------------------------------
     def _work(self) -> None:
@@ -195,17 +196,17 @@ class Dvgt2Node(Node):
                 result = self.pipeline.process(synced)
             except RuntimeInputError as exc:
                 self.stats['decode_errors'] += 1
-                log.warning(f'frame at {synced.stamp_ns / 1e9:.3f} s skipped: {exc}',
+                log.warning(f'frame at {ns_to_s(synced.stamp_ns):.3f} s skipped: {exc}',
                             throttle_duration_sec=2)
                 continue
             except ModelError as exc:
                 self.stats['model_errors'] += 1
-                log.error(f'frame at {synced.stamp_ns / 1e9:.3f} s failed: {exc}',
+                log.error(f'frame at {ns_to_s(synced.stamp_ns):.3f} s failed: {exc}',
                           throttle_duration_sec=2)
                 continue
             except Exception as exc:  # noqa: B902 - the node must survive any frame
                 self.stats['model_errors'] += 1
-                log.error(f'unexpected error on frame {synced.stamp_ns / 1e9:.3f} s: '
+                log.error(f'unexpected error on frame {ns_to_s(synced.stamp_ns):.3f} s: '
                           f'{type(exc).__name__}: {exc}', throttle_duration_sec=2)
                 continue
             if result.reset_reason:
@@ -220,7 +221,7 @@ class Dvgt2Node(Node):
         stamp_ns = result.synced.stamp_ns
         dt = None
         if self._last_published_ns is not None and result.frame.index > 0:
-            dt = (stamp_ns - self._last_published_ns) / 1e9
+            dt = ns_to_s(stamp_ns - self._last_published_ns)
         for topic, msg in messages.frame_messages(result, self.frames, dt).items():
             self.publishers_[topic].publish(msg)
         if self.tf_broadcaster is not None:
@@ -285,12 +286,11 @@ def usage() -> str:
     """Return the --help text: how to run the node, every parameter and its default."""
     lines = [__doc__.split('\n\n')[0], '', 'usage: dvgt2_node [--ros-args --params-file FILE '
              '-p NAME:=VALUE ...]', '', 'parameters (read-only ones need a restart):']
-    for name, (default, description, read_only, bounds) in settings_table.DECLARATIONS.items():
-        extra = f' range {list(bounds)}' if bounds else ''
-        flag = '' if read_only else ' [settable at run time]'
-        lines.append(f'  {name} (default {default!r}){extra}{flag}\n      {description}')
+    lines += [p.help_text() for p in settings_table.PARAMETERS]
     lines += ['', 'outputs: /dvgt2/points, /dvgt2/ego_motion, /dvgt2/odom, /dvgt2/trajectory, '
-              '/dvgt2/trajectory_candidates, /diagnostics']
+              '/dvgt2/trajectory_candidates, /diagnostics', '',
+              'exit codes: 0 on Ctrl-C/SIGTERM, 2 on a bad parameter or checkpoint, 1 on an '
+              'internal failure']
     return '\n'.join(lines)
 
 
@@ -301,18 +301,27 @@ def main(args: list[str] | None = None) -> int:
     if '-h' in own or '--help' in own:
         print(usage())
         return 0
+    return run_main('dvgt2_node', lambda: _spin(argv, args))
+
+
+def _spin(argv: list[str], args: list[str] | None) -> int:
+    unknown = parameters.check_command_line(argv)
     rclpy.init(args=args)
     node = None
     try:
-        node = Dvgt2Node()
+        try:
+            node = Dvgt2Node()
+        except (ParameterException, InvalidTopicNameException) as exc:
+            # rclpy's own checks (type, range) of a value we did not see (e.g. from a launch file)
+            raise RuntimeInputError(str(exc)) from None
+        if unknown:
+            node.get_logger().warning(f'ignoring unknown parameter(s) {unknown!r}: not '
+                                      f'settings of {NODE_NAME} (see dvgt2_node --help)')
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
+    except (KeyboardInterrupt, ExternalShutdownException, Terminated):
         pass
-    except (ModelError, RuntimeInputError) as exc:
-        print(f'dvgt2_node: {exc}', file=sys.stderr)
-        return 2
     finally:
         if node is not None:
             node.destroy_node()

@@ -15,6 +15,8 @@ import math
 import sys
 import time
 
+from dvgt2_ros.cli import run_main, Terminated
+from dvgt2_ros.geometry import quat_yaw
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Path
 import rclpy
@@ -23,9 +25,8 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 
-def yaw_of(q) -> float:
-    """Yaw (rad) of a geometry_msgs/Quaternion."""
-    return math.atan2(2 * (q.w * q.z + q.x * q.y), 1 - 2 * (q.y * q.y + q.z * q.z))
+def _wxyz(q) -> tuple[float, float, float, float]:
+    return q.w, q.x, q.y, q.z
 
 
 class Echo(Node):
@@ -42,7 +43,7 @@ class Echo(Node):
         p = msg.pose.position
         print(f'{msg.header.stamp.sec}.{msg.header.stamp.nanosec:09d} ego_motion '
               f'dx={p.x:+.2f} dy={p.y:+.2f} dz={p.z:+.2f} m '
-              f'dyaw={math.degrees(yaw_of(msg.pose.orientation)):+.1f} deg', flush=True)
+              f'dyaw={math.degrees(quat_yaw(_wxyz(msg.pose.orientation))):+.1f} deg', flush=True)
 
     def _on_path(self, msg: Path) -> None:
         self.count += 1
@@ -61,6 +62,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--timeout', type=float, default=0.0,
                         help='give up after this many seconds (0: never)')
     args, ros_args = parser.parse_known_args(argv)
+    return run_main('dvgt2_echo', lambda: _echo(args, ros_args))
+
+
+def _echo(args: argparse.Namespace, ros_args: list[str]) -> int:
     rclpy.init(args=ros_args)
     node = Echo(args.namespace)
     start = time.monotonic()
@@ -71,7 +76,7 @@ def main(argv: list[str] | None = None) -> int:
                 print(f'dvgt2_echo: timeout after {args.timeout} s with {node.count} '
                       'trajectories', file=sys.stderr)
                 return 1
-    except (KeyboardInterrupt, ExternalShutdownException):
+    except (KeyboardInterrupt, ExternalShutdownException, Terminated):
         pass
     finally:
         node.destroy_node()

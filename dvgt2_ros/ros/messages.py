@@ -14,7 +14,7 @@ import math
 
 from builtin_interfaces.msg import Duration, Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from dvgt2_ros.geometry import matrix_to_quat, yaw_to_quat
+from dvgt2_ros.geometry import matrix_to_quat, NS_PER_S, ns_to_stamp, yaw_to_quat
 from dvgt2_ros.runtime.clouds import CLOUD_DTYPE, CLOUD_FIELDS
 from dvgt2_ros.runtime.pipeline import PipelineResult
 from geometry_msgs.msg import Point, Pose, PoseStamped, Quaternion, TransformStamped
@@ -24,8 +24,7 @@ from sensor_msgs.msg import PointCloud2, PointField
 from std_msgs.msg import ColorRGBA, Header
 from visualization_msgs.msg import Marker, MarkerArray
 
-NS = 1_000_000_000
-WAYPOINT_PERIOD_NS = NS // 2          # the model's future frames are 0.5 s apart (2 Hz)
+WAYPOINT_PERIOD_NS = NS_PER_S // 2         # the model's future frames are 0.5 s apart (2 Hz)
 
 #: Output topics relative to the node (node name 'dvgt2' gives /dvgt2/points, ...).
 POINTS, EGO_MOTION, ODOM, TRAJECTORY, CANDIDATES = (
@@ -49,12 +48,8 @@ class FrameIds:
 
 def to_time(stamp_ns: int) -> Time:
     """Nanoseconds -> builtin_interfaces/Time."""
-    return Time(sec=int(stamp_ns // NS), nanosec=int(stamp_ns % NS))
-
-
-def to_ns(stamp: Time) -> int:
-    """builtin_interfaces/Time -> nanoseconds."""
-    return int(stamp.sec) * NS + int(stamp.nanosec)
+    sec, nanosec = ns_to_stamp(stamp_ns)
+    return Time(sec=sec, nanosec=nanosec)
 
 
 def yaw_quaternion(yaw: float) -> Quaternion:

@@ -1,40 +1,107 @@
 # Copyright 2026 The dvgt2_ros Authors
 # SPDX-License-Identifier: Apache-2.0
-"""ROS parameters of dvgt2_node, declared from runtime.settings with descriptors.
+"""ROS parameters of dvgt2_node, declared from runtime.settings.PARAMETERS with descriptors.
 
 Parameters that shape the model, the cache or the subscriptions are read-only (changing them
-needs a restart; rclpy rejects the set with "read-only"); the point-cloud filters and the sync
-tolerance can be changed at run time and are validated on set.
+needs a restart; rclpy rejects the set with "read-only"); the live ones (point-cloud filters,
+sync tolerance) are validated in the on-set callback and applied in the post-set callback, as
+rclpy's parameter demos do. Ranges go into the descriptor's integer/floating-point range,
+choices into its `additional_constraints`.
+
+Before rclpy parses anything, `check_command_line` reads the same --params-file / -p arguments
+with our own validation, so a broken file or value ends in one line naming it (exit code 2), and
+names that are not ours are reported instead of silently ignored.
 """
 
 from __future__ import annotations
 
-from dvgt2_ros.runtime.settings import DECLARATIONS, Settings, settings_from_mapping
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from typing import Any, Sequence
+
+from dvgt2_ros.runtime.errors import RuntimeInputError
+from dvgt2_ros.runtime.settings import (BY_NAME, load_params_yaml, NODE_NAME, Parameter,
+                                        PARAMETERS, parse_overrides, Settings,
+                                        settings_from_mapping, split_known)
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                ParameterType)
 from rclpy.node import Node
 
+_TYPES = {bool: ParameterType.PARAMETER_BOOL, int: ParameterType.PARAMETER_INTEGER,
+          float: ParameterType.PARAMETER_DOUBLE, str: ParameterType.PARAMETER_STRING,
+          list: ParameterType.PARAMETER_STRING_ARRAY}
 
-def descriptor(name: str) -> ParameterDescriptor:
-    """Build the descriptor of one parameter (description, read-only flag, range)."""
-    default, description, read_only, bounds = DECLARATIONS[name]
-    extra = {}
-    if bounds is not None and isinstance(default, int) and not isinstance(default, bool):
-        extra['integer_range'] = [IntegerRange(from_value=bounds[0], to_value=bounds[1],
-                                               step=1)]
-    elif bounds is not None:
+
+def descriptor(parameter: Parameter) -> ParameterDescriptor:
+    """Build the descriptor of one parameter (type, description, read-only flag, range)."""
+    extra: dict[str, Any] = {}
+    if parameter.bounds is not None and parameter.kind is int:
+        low, high = parameter.bounds
+        extra['integer_range'] = [IntegerRange(from_value=low, to_value=high, step=1)]
+    elif parameter.bounds is not None:
+        low, high = parameter.bounds
         extra['floating_point_range'] = [FloatingPointRange(
-            from_value=float(bounds[0]), to_value=float(bounds[1]), step=0.0)]
-    return ParameterDescriptor(name=name, description=description, read_only=read_only,
-                               **extra)
+            from_value=float(low), to_value=float(high), step=0.0)]
+    if parameter.choices is not None:
+        extra['additional_constraints'] = f'one of {list(parameter.choices)}'
+    return ParameterDescriptor(name=parameter.name, type=_TYPES[parameter.kind],
+                               description=parameter.description,
+                               read_only=not parameter.live, **extra)
 
 
 def declare(node: Node) -> None:
     """Declare every parameter with its default and descriptor."""
-    for name, (default, _, _, _) in DECLARATIONS.items():
-        node.declare_parameter(name, default, descriptor(name))
+    for parameter in PARAMETERS:
+        node.declare_parameter(parameter.name, parameter.default, descriptor(parameter))
 
 
 def read(node: Node) -> Settings:
     """Read and validate the declared parameters (RuntimeInputError names a bad value)."""
-    return settings_from_mapping({name: node.get_parameter(name).value
-                                  for name in DECLARATIONS})
+    return settings_from_mapping({p.name: node.get_parameter(p.name).value for p in PARAMETERS})
+
+
+def _ros_args(argv: Sequence[str]) -> list[str]:
+    """Return the arguments between --ros-args and the next -- (or the end)."""
+    out, inside = [], False
+    for arg in argv:
+        if arg == '--ros-args':
+            inside = True
+        elif arg == '--':
+            inside = False
+        elif inside:
+            out.append(arg)
+    return out
+
+
+def check_command_line(argv: Sequence[str]) -> list[str]:
+    """Validate --params-file and -p arguments of the node's command line before rclpy does.
+
+    Args:
+        argv: the node's command line (without the program name).
+
+    Returns:
+        The names given that are no dvgt2 setting (for a warning; rclpy would ignore them).
+
+    Raises:
+        RuntimeInputError: a missing/unparsable file, a file without a section for the node, a
+            malformed -p, or an invalid value, named.
+    """
+    args = _ros_args(argv)
+    values: dict[str, Any] = {}
+    assignments = []
+    for flag, value in zip(args, args[1:] + ['']):
+        if flag == '--params-file':
+            if not value:
+                raise RuntimeInputError('--params-file needs a file name')
+            values.update(load_params_yaml(value, NODE_NAME))
+        elif flag in ('-p', '--param'):
+            if not value:
+                raise RuntimeInputError(f'{flag} needs NAME:=VALUE')
+            assignments.append(value)
+    for name, value in parse_overrides(assignments).items():
+        values[name.split(':', 1)[-1]] = value       # 'dvgt2:window:=3' names a node
+    known, unknown = split_known(values)
+    for name, value in known.items():
+        reason = BY_NAME[name].reason(value)
+        if reason:
+            raise RuntimeInputError(reason)
+    settings_from_mapping(known)
+    return unknown

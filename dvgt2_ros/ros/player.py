@@ -43,6 +43,8 @@ from typing import Callable, Mapping, Optional, Sequence
 from dvgt2_ros.bag.errors import BagError
 from dvgt2_ros.bag.topics import TF_STATIC
 from dvgt2_ros.bag.typestore import typestore
+from dvgt2_ros.cli import run_main, Terminated
+from dvgt2_ros.geometry import NS_PER_S, ns_to_stamp
 import rclpy
 from rclpy.duration import Duration
 from rclpy.exceptions import InvalidTopicNameException
@@ -64,7 +66,6 @@ NODE_NAME = 'play_bag'
 
 # Longest single sleep: how quickly a shut-down context (SIGINT/SIGTERM) is noticed.
 _POLL_S = 0.1
-_NS = 1_000_000_000
 
 
 @dataclass(frozen=True)
@@ -176,7 +177,7 @@ class PlaybackPlan:
     @property
     def duration_s(self) -> float:
         """Bag seconds from the start offset to the end of the bag."""
-        return max(0, self.end_ns - self.start_ns) / _NS
+        return max(0, self.end_ns - self.start_ns) / NS_PER_S
 
 
 @dataclass
@@ -349,10 +350,10 @@ def plan_playback(bag: Path | str, options: Optional[PlayOptions] = None) -> Pla
         raise BagError(f'nothing to play in bag {str(path)!r}: no selected topic has an '
                        f'importable message type (skipped {skipped!r})')
 
-    t0 = start_ns + round(options.start_offset * _NS)
+    t0 = start_ns + round(options.start_offset * NS_PER_S)
     if t0 >= end_ns:
         raise BagError(f'start offset {options.start_offset!r} s is beyond the end of the bag '
-                       f'({(end_ns - start_ns) / _NS:.3f} s long)')
+                       f'({(end_ns - start_ns) / NS_PER_S:.3f} s long)')
     return PlaybackPlan(path, tuple(plans), skipped, tuple(excluded), t0, end_ns, options)
 
 
@@ -538,11 +539,11 @@ class BagPlayer:
         next_tick = origin + period
         played = 0
         for conn, stamp, raw in reader.messages(connections=connections, start=t0):
-            due = origin + (stamp - t0) / rate / _NS
+            due = origin + (stamp - t0) / rate / NS_PER_S
             while True:
                 now = time.monotonic()
                 if period and now >= next_tick and now < due:
-                    bag_now = t0 + int((now - origin) * rate * _NS)
+                    bag_now = t0 + int((now - origin) * rate * NS_PER_S)
                     self._publish_clock(min(bag_now, stamp), stats)
                     next_tick += period
                     if next_tick <= now:   # fell behind (loaded machine): no burst of ticks
@@ -558,7 +559,7 @@ class BagPlayer:
             stats.published[output_of[conn.topic]] += 1
             played += 1
             if progress is not None:
-                progress(PlayProgress(pass_index, (stamp - t0) / _NS, self.plan.duration_s,
+                progress(PlayProgress(pass_index, (stamp - t0) / NS_PER_S, self.plan.duration_s,
                                       stats.total))
             if self._stop.is_set():
                 return played
@@ -572,7 +573,7 @@ class BagPlayer:
             return
         self._last_clock = stamp_ns
         msg = Clock()
-        msg.clock.sec, msg.clock.nanosec = divmod(stamp_ns, _NS)
+        msg.clock.sec, msg.clock.nanosec = ns_to_stamp(stamp_ns)
         self._clock_pub.publish(msg)
         stats.clock += 1
 
@@ -748,16 +749,15 @@ def split_ros_args(argv: Sequence[str]) -> tuple[list[str], list[str]]:
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
-    """Entry point of ``play_bag``; returns the exit code (2 on a BagError)."""
+    """Entry point of ``play_bag``; returns the exit code (see dvgt2_ros.cli: 2 on bad input)."""
     own, ros = split_ros_args(list(sys.argv[1:] if argv is None else argv))
     args = build_parser().parse_args(own)
-    try:
-        options = options_from_args(args)
-        plan_playback(args.bag, options)   # fail fast, before any DDS participant exists
-    except BagError as err:
-        print(f'play_bag: error: {err}', file=sys.stderr)
-        return 2
+    return run_main('play_bag', lambda: _play(args, ros))
 
+
+def _play(args: argparse.Namespace, ros: list[str]) -> int:
+    options = options_from_args(args)
+    plan_playback(args.bag, options)   # fail fast, before any DDS participant exists
     rclpy.init(args=[NODE_NAME, *ros])
     node = player = status = None
     try:
@@ -775,15 +775,14 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         status = _Status()
         status.close(player.play(progress=status.update))
         return 0
-    except BagError as err:
-        if status is not None:
-            status.close(None)
-        print(f'play_bag: error: {err}', file=sys.stderr)
-        return 2
-    except (KeyboardInterrupt, ExternalShutdownException):
+    except (KeyboardInterrupt, ExternalShutdownException, Terminated):
         if status is not None:
             status.close(player.stats, note='interrupted; ')
         return 0
+    except BaseException:
+        if status is not None:
+            status.close(None)
+        raise
     finally:
         if player is not None:
             player.destroy()

@@ -18,26 +18,24 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 import sys
-from typing import Any
 
 from dvgt2_ros.bag import topics as bag_topics
 from dvgt2_ros.bag.errors import BagError
 from dvgt2_ros.bag.typestore import typestore
 from dvgt2_ros.bag.writer import add_output_arguments, BagWriter
 from dvgt2_ros.cli import run_main
+from dvgt2_ros.geometry import NS_PER_S, ns_to_s, stamp_to_ns
 from dvgt2_ros.ros import messages
 from dvgt2_ros.runtime.errors import RuntimeInputError
 from dvgt2_ros.runtime.images import CompressedImage, RawImage
 from dvgt2_ros.runtime.session import Session
-from dvgt2_ros.runtime.settings import (load_params_yaml, NODE_NAME, Settings,
-                                        settings_from_mapping)
+from dvgt2_ros.runtime.settings import load_settings, NODE_NAME, Settings
+from dvgt2_ros.runtime.settings import parse_overrides  # noqa: F401 - TODO(lead): evaluate
 import numpy as np
 from rclpy.serialization import serialize_message
 from rosbags.highlevel import AnyReader
 from tqdm import tqdm
-import yaml
 
-NS = 1_000_000_000
 #: How far (s) a /dataset/frame stamp may be from a processed set's stamp to be joined to it.
 TOKEN_MATCH_S = 0.25
 
@@ -45,17 +43,6 @@ TOKEN_MATCH_S = 0.25
 def output_topic(relative: str, node_name: str = NODE_NAME) -> str:
     """'~/points' -> '/dvgt2/points' (what the node's private names expand to)."""
     return relative.replace('~', f'/{node_name}', 1)
-
-
-def parse_overrides(items: list[str]) -> dict[str, Any]:
-    """-p NAME:=VALUE pairs (values parsed as YAML, like ROS does)."""
-    values = {}
-    for item in items:
-        if ':=' not in item:
-            raise RuntimeInputError(f'parameter override {item!r} must look like NAME:=VALUE')
-        name, text = item.split(':=', 1)
-        values[name] = yaml.safe_load(text) if text else ''
-    return values
 
 
 def to_payload(msgtype: str, msg) -> RawImage | CompressedImage:
@@ -92,7 +79,7 @@ class FrameLog:
         joined = []
         for stamp in stamps:
             best = min(tokens, key=lambda t: abs(t[0] - stamp), default=None)
-            ok = best is not None and abs(best[0] - stamp) <= TOKEN_MATCH_S * NS
+            ok = best is not None and abs(best[0] - stamp) <= TOKEN_MATCH_S * NS_PER_S
             joined.append(best[1] if ok else '')
         arrays['dataset_frame'] = np.asarray(joined, dtype=object).astype(str)
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -160,7 +147,7 @@ def run(bag: Path, settings: Settings, out: Path | None, npz: Path | None = None
                 if topic in ego_topics:
                     feed_ego(pipeline, ego_topics[topic], msg)
                     continue
-                stamp = msg.header.stamp.sec * NS + msg.header.stamp.nanosec
+                stamp = stamp_to_ns(msg.header.stamp)
                 synced = pipeline.add_image(camera_index[topic], stamp,
                                             to_payload(connection.msgtype, msg))
                 if synced is None:
@@ -169,12 +156,12 @@ def run(bag: Path, settings: Settings, out: Path | None, npz: Path | None = None
                     result = pipeline.process(synced)
                 except RuntimeInputError as exc:
                     counts['rejected'] += 1
-                    bar.write(f'run_bag: frame at {synced.stamp_ns / NS:.3f} s skipped: {exc}')
+                    bar.write(f'run_bag: frame at {ns_to_s(synced.stamp_ns):.3f} s skipped: {exc}')
                     continue
                 if result.reset_reason:
                     bar.write(f'run_bag: stream reset: {result.reset_reason}')
                 dt = None if last_ns is None or result.frame.index == 0 else (
-                    (result.synced.stamp_ns - last_ns) / NS)
+                    ns_to_s(result.synced.stamp_ns - last_ns))
                 last_ns = result.synced.stamp_ns
                 if writer:
                     for relative, message in messages.frame_messages(result, frames,
@@ -205,7 +192,7 @@ def run(bag: Path, settings: Settings, out: Path | None, npz: Path | None = None
 def feed_ego(pipeline, kind: str, msg) -> None:
     """Route an odometry / acceleration / command message to the pipeline."""
     if kind == 'odom':
-        stamp = msg.header.stamp.sec * NS + msg.header.stamp.nanosec
+        stamp = stamp_to_ns(msg.header.stamp)
         pipeline.update_odometry(stamp, (msg.twist.twist.linear.x, msg.twist.twist.linear.y))
     elif kind == 'accel':
         pipeline.update_acceleration((msg.accel.linear.x, msg.accel.linear.y))
@@ -243,10 +230,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
 
     def body() -> int:
-        values = load_params_yaml(args.params_file)
-        values.update(parse_overrides(args.param))
-        values.pop('use_sim_time', None)
-        settings = settings_from_mapping(values)
+        settings = load_settings(args.params_file, args.param,
+                                 warn=lambda line: print(f'run_bag: {line}', file=sys.stderr))
         counts = run(args.bag, settings, args.out, args.npz, storage=args.storage,
                      compress=args.compress, overwrite=args.overwrite,
                      keep_points=args.npz_points, max_frames=args.max_frames,

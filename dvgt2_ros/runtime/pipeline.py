@@ -24,6 +24,7 @@ import threading
 import time
 from typing import Generic, Sequence, TypeVar
 
+from dvgt2_ros.geometry import NS_PER_S, ns_to_s
 from dvgt2_ros.model.ego_status import COMMAND_ORDERS, COMMANDS, ego_status_vector
 from dvgt2_ros.model.errors import ModelError
 from dvgt2_ros.model.preprocess import padded_uint8, resize_image, to_model_tensor
@@ -34,7 +35,6 @@ from dvgt2_ros.runtime.images import CompressedImage, decode, decode_compressed_
 from dvgt2_ros.runtime.sync import ApproximateTimeSync, RateSampler, SyncedSet
 import numpy as np
 
-NS = 1_000_000_000
 Item = TypeVar('Item')
 
 
@@ -150,7 +150,7 @@ class FramePipeline:
         self.stream = stream
         self.cameras = list(cameras)
         self.options = options or PipelineOptions()
-        self.sync = ApproximateTimeSync(len(cameras), int(self.options.sync_slop_s * NS),
+        self.sync = ApproximateTimeSync(len(cameras), int(self.options.sync_slop_s * NS_PER_S),
                                         self.options.sync_queue_size)
         self.sampler = RateSampler(self.options.model_rate_hz)
         self.ego = EgoInputs()
@@ -175,10 +175,10 @@ class FramePipeline:
         with self._lock:
             self.last_receipt[index] = time.monotonic()
             newest = self._newest_stamp[index]
-            jump = self.options.backwards_jump_s * NS
+            jump = self.options.backwards_jump_s * NS_PER_S
             if newest is not None and stamp_ns < newest - jump:
                 self._schedule_reset(
-                    f'time jumped backwards by {(newest - stamp_ns) / NS:.3f} s on '
+                    f'time jumped backwards by {ns_to_s(newest - stamp_ns):.3f} s on '
                     f'{self.cameras[index]!r}')
                 self.sync.clear()
                 self.sampler.reset()
@@ -191,9 +191,10 @@ class FramePipeline:
                 if not self.sampler.accept(synced.stamp_ns):
                     continue
                 last = self._last_accepted_ns
-                if last is not None and synced.stamp_ns - last > self.options.max_gap_s * NS:
-                    self._schedule_reset(f'gap of {(synced.stamp_ns - last) / NS:.3f} s between '
-                                         f'frames exceeds max_gap {self.options.max_gap_s} s')
+                gap_ns = None if last is None else synced.stamp_ns - last
+                if gap_ns is not None and gap_ns > self.options.max_gap_s * NS_PER_S:
+                    self._schedule_reset(f'gap of {ns_to_s(gap_ns):.3f} s between frames '
+                                         f'exceeds max_gap {self.options.max_gap_s} s')
                 self._last_accepted_ns = synced.stamp_ns
                 accepted = synced
             return accepted
@@ -204,7 +205,7 @@ class FramePipeline:
             ego = self.ego
             if ego.acceleration_source != 'topic' and ego.stamp_ns is not None and (
                     stamp_ns > ego.stamp_ns):
-                dt = (stamp_ns - ego.stamp_ns) / NS
+                dt = ns_to_s(stamp_ns - ego.stamp_ns)
                 ego.acceleration_xy = ((velocity_xy[0] - ego.velocity_xy[0]) / dt,
                                        (velocity_xy[1] - ego.velocity_xy[1]) / dt)
                 ego.acceleration_source = 'finite_difference'
@@ -228,18 +229,23 @@ class FramePipeline:
         with self._lock:
             self.ego.command = command
 
-    def set_cloud_filter(self, cloud_filter: CloudFilter) -> None:
-        """Change the published cloud's stride / confidence / range from the next frame."""
-        with self._lock:
-            self.options = dataclasses.replace(self.options, cloud_filter=cloud_filter)
+    def reconfigure(self, options: PipelineOptions) -> None:
+        """Apply changed live options (sync tolerance, cloud filter) from the next message.
 
-    def set_sync_slop(self, slop_s: float) -> None:
-        """Change the sync tolerance (queued messages are kept)."""
-        if not slop_s >= 0:
-            raise RuntimeInputError(f'sync_slop must be >= 0 s, got {slop_s!r}')
+        Queued messages are kept. Options that shape the pipeline itself (queue size, rates,
+        threads, command order) need a new pipeline.
+
+        Raises:
+            RuntimeInputError: `options` changes something that is not live, naming it.
+        """
+        live = {'sync_slop_s', 'cloud_filter'}
+        fixed = [f.name for f in dataclasses.fields(PipelineOptions) if f.name not in live
+                 and getattr(options, f.name) != getattr(self.options, f.name)]
+        if fixed:
+            raise RuntimeInputError(f'pipeline options {fixed!r} cannot change while running')
         with self._lock:
-            self.options = dataclasses.replace(self.options, sync_slop_s=slop_s)
-            self.sync.slop_ns = int(slop_s * NS)
+            self.options = options
+            self.sync.slop_ns = int(options.sync_slop_s * NS_PER_S)
 
     def request_reset(self, reason: str) -> None:
         """Reset the stream before the next processed frame."""

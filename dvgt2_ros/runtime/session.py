@@ -16,11 +16,22 @@ from dvgt2_ros.model.weights import load_model
 from dvgt2_ros.runtime.clouds import CloudFilter
 from dvgt2_ros.runtime.errors import RuntimeInputError
 from dvgt2_ros.runtime.pipeline import FramePipeline, PipelineOptions
-from dvgt2_ros.runtime.settings import Settings
+from dvgt2_ros.runtime.settings import options_for, Settings
 import torch
 
 #: The model input of a 16:9 camera (1600x900, 1920x1080): what the warm-up frame uses.
 WARMUP_HW = (288, 512)
+
+
+def stream_options(settings: Settings, device: str, dtype: str) -> StreamOptions:
+    """Build the model stream's options: option group 'stream' on a resolved device."""
+    return StreamOptions(**options_for(settings, 'stream'), device=device, dtype=dtype)
+
+
+def pipeline_options(settings: Settings) -> PipelineOptions:
+    """Build the camera pipeline's options (groups 'pipeline', 'cloud'); also for live sets."""
+    return PipelineOptions(**options_for(settings, 'pipeline'),
+                           cloud_filter=CloudFilter(**options_for(settings, 'cloud')))
 
 
 def resolve_device(device: str) -> str:
@@ -67,18 +78,9 @@ class Session:
         self.config = self.model.config
         self.parameters = sum(p.numel() for p in self.model.parameters())
         self.needs_ego_status = self.config.ego_head.enable_ego_status
-        self.stream = DVGT2Stream(self.model, StreamOptions(
-            window=settings.window, noise=settings.noise, seed=settings.seed,
-            device=self.device, dtype=self.dtype, top_k=settings.top_k,
-            resize_backend=settings.resize_backend))
-        self.pipeline = FramePipeline(
-            self.stream, camera_names or list(settings.camera_topics), PipelineOptions(
-                sync_slop_s=settings.sync_slop, sync_queue_size=settings.sync_queue_size,
-                model_rate_hz=settings.model_rate_hz, max_gap_s=settings.max_gap,
-                backwards_jump_s=settings.backwards_jump,
-                cloud_filter=CloudFilter(settings.points_stride, settings.points_min_conf,
-                                         settings.points_max_range),
-                decode_threads=settings.decode_threads, command_order=settings.command_order))
+        self.stream = DVGT2Stream(self.model, stream_options(settings, self.device, self.dtype))
+        self.pipeline = FramePipeline(self.stream, camera_names or list(settings.camera_topics),
+                                      pipeline_options(settings))
 
     def describe(self) -> str:
         """One line for the start-up log."""

@@ -1,157 +1,226 @@
 # Copyright 2026 The dvgt2_ros Authors
 # SPDX-License-Identifier: Apache-2.0
-"""Settings of the node and the offline runner: one table, one validated dataclass, no ROS.
+"""Every setting of the node and the offline runner, declared once (no ROS).
 
-The node declares these as ROS parameters (with descriptors built from this table); the runner
-reads the same names from the node's YAML parameter file, so a bag run uses exactly the
-settings a live run would.
+`PARAMETERS` is the single source of truth. Each `Parameter` says its default (and so its type),
+description, range, choices, whether it can change while running, and which runtime option it
+feeds (`option = 'group.field'`). From it come:
+
+    the ROS declarations and descriptors      ros/parameters.py
+    validation                                `check`, `settings_from_mapping`
+    `dvgt2_node --help`                       `Parameter.help_text`
+    the README parameter table                `markdown_table` (test/test_readme.py compares)
+    the runtime options                       `options_for(settings, group)`
+    how a live change is applied              `FramePipeline.reconfigure(pipeline_options(s))`
+
+The runner reads the same names from the node's YAML parameter file, so a bag run uses exactly
+the settings a live run would.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields, make_dataclass
+import math
 from pathlib import Path
-from typing import Any, Mapping
+import re
+from typing import Any, Callable, Iterable, Mapping
 
 from dvgt2_ros.model.config import PRESETS
 from dvgt2_ros.model.ego_status import COMMAND_ORDERS
 from dvgt2_ros.model.preprocess import RESIZE_BACKENDS
-from dvgt2_ros.model.stream import NOISE
+from dvgt2_ros.model.stream import DTYPES, NOISE
 from dvgt2_ros.runtime.errors import RuntimeInputError
 import yaml
 
-DEVICES_HELP = "'auto' (cuda when available), 'cpu', 'cuda' or 'cuda:N'"
 NODE_NAME = 'dvgt2'
+#: Parameters rclpy declares on every node itself: allowed in parameter files, never ours.
+ROS_OWN_PARAMETERS = frozenset({'use_sim_time', 'start_type_description_service'})
+#: The rcl topic-name rules (tokens of letters, digits and '_', not starting with a digit,
+#: joined by '/', optionally absolute or private '~/'); substitutions '{...}' are not used here.
+TOPIC_NAME = re.compile(r'^(/|~/)?[A-Za-z_][A-Za-z0-9_]*(/[A-Za-z_][A-Za-z0-9_]*)*$')
+TRANSPORTS = ('raw', 'compressed')
 
 
-#: name -> (default, description, read_only, (low, high) range or None)
-DECLARATIONS: dict[str, tuple[Any, str, bool, tuple | None]] = {
-    'camera_topics': (['cam_front/image_rect/compressed'],
-                      'Camera topics in the model view order (the order the checkpoint was '
-                      'trained with); sensor_msgs/Image or CompressedImage', True, None),
-    'camera_transports': ([''], "Per topic 'raw' (Image) or 'compressed' (CompressedImage); "
-                          "empty: 'compressed' for topics ending in /compressed, else 'raw'",
-                          True, None),
-    'checkpoint': ('', 'Official DVGT-2 checkpoint (.pt/.safetensors, plain or under "model");'
-                   ' empty runs the tiny preset with random weights (UNTRAINED output)', True,
-                   None),
-    'preset': ('dvgt2', f'Architecture of the checkpoint: one of {sorted(PRESETS)}', True, None),
-    'config_json': ('', 'Official constructor arguments (tiny_config.json form) for a '
-                    'checkpoint of another size; overrides preset', True, None),
-    'device': ('auto', f'Torch device: {DEVICES_HELP}', True, None),
-    'dtype': ('auto', "'float32', 'bfloat16' (autocast, heads in fp32) or 'auto' (bfloat16 on "
-              'CUDA with compute capability >= 8, else float32)', True, None),
-    'window': (4, 'Sliding window W: frames each frame attends to, itself included', True,
-               (1, 47)),
-    'noise': ('zero', f'Diffusion noise: one of {list(NOISE)} (zero = deterministic)', True, None),
-    'seed': (0, 'Seed of the random diffusion noise', True, None),
-    'top_k': (3, 'Trajectory candidates published on ~/trajectory_candidates', True,
-              (1, 20)),
-    'sync_slop': (0.1, 'Largest spread (s) of the camera stamps in one synchronised set', False,
-                  (0.0, 1.0)),
-    'sync_queue_size': (10, 'Messages kept per camera while waiting for a match', True,
-                        (1, 100)),
-    'model_rate_hz': (2.0, 'Model frames per second of header time (DVGT-2 was trained at 2 Hz);'
-                      ' 0 runs every synchronised set', True,
-                      (0.0, 100.0)),
-    'max_gap': (2.0, 'Reset the stream when accepted frames are further apart (s)', True,
-                (0.01, 3600.0)),
-    'backwards_jump': (1.0, 'A stamp older than the newest by more than this (s) is a time jump'
-                       ' (looping bag): queues are cleared and the stream is reset', True,
-                       (0.0, 3600.0)),
-    'base_frame': ('base_link', 'Frame of the ego vehicle (REP-105)', True, None),
-    'odom_frame': ('odom', 'Frame of the accumulated odometry (REP-105)', True, None),
-    'points_stride': (4, 'Publish every n-th pixel of the pointmaps in each direction', False,
-                      (1, 64)),
-    'points_min_conf': (1.0, 'Drop points with a confidence below this (the model gives >= 1)',
-                        False, (0.0, 1e6)),
-    'points_max_range': (80.0, 'Drop points farther than this from base_link (m); 0 = no limit',
-                         False, (0.0, 1e4)),
-    'resize_backend': ('pil', f'Image resize: one of {list(RESIZE_BACKENDS)} (pil = bit-exact '
-                       'with the official loader, torch = faster, within 2/255)', True, None),
-    'decode_threads': (2, 'Threads decoding and resizing camera images', True,
-                       (1, 32)),
-    'publish_tf': (False, 'Broadcast odom -> base_link on /tf (needs tf2_ros; off by default so '
-                   'it never fights an existing localisation)', True, None),
-    'odometry_topic': ('', 'nav_msgs/Odometry for the ego-status input (checkpoints fine-tuned '
-                       'with ego status); empty: none', True, None),
-    'acceleration_topic': ('', 'geometry_msgs/AccelStamped for the ego status; empty: '
-                           'differentiate the odometry velocity', True, None),
-    'command_topic': ('', 'std_msgs/UInt8 driving command (0 left, 1 straight, 2 right, '
-                      '3 unknown); empty: unknown', True, None),
-    'command_order': ('navsim', f'One-hot command order of the checkpoint: one of '
-                      f'{sorted(COMMAND_ORDERS)}', True, None),
-    'camera_timeout': (1.0, 'Warn when a camera has been silent for longer (s)', True,
-                       (0.05, 3600.0)),
-    'warmup': (True, 'Run one frame before subscribing so the first real frame is not slow',
-               True, None),
-    'untrained_warning_period': (30.0, 'Repeat the UNTRAINED warning this often (s)', True,
-                                 (1.0, 86400.0)),
-}
+def _device(value: str) -> str | None:
+    if value in ('auto', 'cpu', 'cuda') or (value.startswith('cuda:') and value[5:].isdigit()):
+        return None
+    return "must be 'auto' (cuda when available), 'cpu', 'cuda' or 'cuda:N'"
+
+
+def _topic(value: str) -> str | None:
+    if value == '' or TOPIC_NAME.match(value):
+        return None
+    return 'is not a valid ROS topic name (letters, digits, _ and /; a token may not start ' \
+        'with a digit)'
+
+
+def _camera_topics(value: list) -> str | None:
+    if not value or any(not topic for topic in value):
+        return 'must list at least one non-empty topic'
+    bad = [topic for topic in value if _topic(topic)]
+    if bad:
+        return f'has invalid ROS topic names {bad!r}'
+    if len(set(value)) != len(value):
+        return 'contains duplicates'
+    return None
+
+
+def _transports(value: list) -> str | None:
+    bad = [t for t in value if t not in ('', *TRANSPORTS)]
+    return f'entries must be one of {list(TRANSPORTS)} (or empty), not {bad!r}' if bad else None
+
+
+def _frame(value: str) -> str | None:
+    return 'must not be empty' if not value else None
 
 
 @dataclass(frozen=True)
-class Settings:
-    """Validated values of every entry of DECLARATIONS (same names)."""
+class Parameter:
+    """One setting: everything about it, in one place.
 
-    camera_topics: tuple[str, ...]
-    camera_transports: tuple[str, ...]
-    checkpoint: str
-    preset: str
-    config_json: str
-    device: str
-    dtype: str
-    window: int
-    noise: str
-    seed: int
-    top_k: int
-    sync_slop: float
-    sync_queue_size: int
-    model_rate_hz: float
-    max_gap: float
-    backwards_jump: float
-    base_frame: str
-    odom_frame: str
-    points_stride: int
-    points_min_conf: float
-    points_max_range: float
-    resize_backend: str
-    decode_threads: int
-    publish_tf: bool
-    odometry_topic: str
-    acceleration_topic: str
-    command_topic: str
-    command_order: str
-    camera_timeout: float
-    warmup: bool
-    untrained_warning_period: float
+    Args:
+        name: parameter name (a ROS parameter of the node, a key of the YAML file).
+        default: default value; its Python type is the parameter's type (list = string array).
+        description: one line for descriptors, --help and the README.
+        bounds: inclusive (low, high) for numbers.
+        choices: allowed values for strings.
+        live: may change while running (else read-only: a set is rejected, needs a restart).
+        option: 'group.field' of the runtime option it sets ('stream', 'pipeline', 'cloud'),
+            or None when its user reads it by name (session, node).
+        check: extra validation: returns why a value is invalid, or None.
+    """
+
+    name: str
+    default: Any
+    description: str
+    bounds: tuple[float, float] | None = None
+    choices: tuple[str, ...] | None = None
+    live: bool = False
+    option: str | None = None
+    check: Callable[[Any], str | None] | None = field(default=None, compare=False)
+
+    @property
+    def kind(self) -> type:
+        """Python type of the value: bool, int, float, str or list (of strings)."""
+        return type(self.default)
+
+    def reason(self, value: Any) -> str | None:
+        """Return why `value` is invalid for this parameter, or None when it is fine."""
+        kind = self.kind
+        wrong_type = (isinstance(value, bool) != (kind is bool)
+                      or (kind is int and not isinstance(value, int))
+                      or (kind is float and not isinstance(value, (int, float)))
+                      or (kind is str and not isinstance(value, str))
+                      or (kind is list and not (isinstance(value, (list, tuple))
+                                                and all(isinstance(v, str) for v in value))))
+        if wrong_type:
+            what = 'list of strings' if kind is list else kind.__name__
+            return f'{self.name} must be a {what}, got {value!r}'
+        if kind is float and not math.isfinite(value):
+            return f'{self.name} must be a finite number, got {value!r}'
+        if self.choices is not None and value not in self.choices:
+            return f'{self.name} must be one of {list(self.choices)}, got {value!r}'
+        if self.bounds is not None and not self.bounds[0] <= value <= self.bounds[1]:
+            return f'{self.name} must lie in [{self.bounds[0]}, {self.bounds[1]}], got {value!r}'
+        extra = self.check(list(value) if kind is list else value) if self.check else None
+        return f'{self.name} {extra}, got {value!r}' if extra else None
+
+    def help_text(self) -> str:
+        """Two lines for `dvgt2_node --help`: name, default, range/choices, live flag; text."""
+        extra = f' range {list(self.bounds)}' if self.bounds else ''
+        extra += f' one of {list(self.choices)}' if self.choices else ''
+        flag = ' [settable at run time]' if self.live else ''
+        return f'  {self.name} (default {self.default!r}){extra}{flag}\n      {self.description}'
+
+
+PARAMETERS: tuple[Parameter, ...] = (
+    Parameter('camera_topics', ['cam_front/image_rect/compressed'],
+              'Camera topics in the model view order (the order the checkpoint was trained '
+              'with); sensor_msgs/Image or CompressedImage', check=_camera_topics),
+    Parameter('camera_transports', [''],
+              "Per topic 'raw' (Image) or 'compressed' (CompressedImage); [''] (auto): "
+              "'compressed' for topics ending in /compressed, else 'raw'", check=_transports),
+    Parameter('checkpoint', '',
+              'Official DVGT-2 checkpoint (.pt/.safetensors, plain or under "model"); empty runs '
+              'the tiny preset with random weights (UNTRAINED output)'),
+    Parameter('preset', 'dvgt2', 'Architecture of the checkpoint', choices=tuple(sorted(PRESETS))),
+    Parameter('config_json', '',
+              'Official constructor arguments (tiny_config.json form) for a checkpoint of another '
+              'size; overrides preset'),
+    Parameter('device', 'auto', "Torch device: 'auto' (cuda when available), 'cpu', 'cuda' or "
+              "'cuda:N'", check=_device),
+    Parameter('dtype', 'auto', "'float32', 'bfloat16' (autocast, heads in fp32) or 'auto' "
+              '(bfloat16 on CUDA with compute capability >= 8, else float32)',
+              choices=('auto', *DTYPES)),
+    Parameter('window', 4, 'Sliding window W: frames each frame attends to, itself included',
+              bounds=(1, 47), option='stream.window'),
+    Parameter('noise', 'zero', 'Diffusion noise (zero = deterministic)', choices=NOISE,
+              option='stream.noise'),
+    Parameter('seed', 0, 'Seed of the random diffusion noise (and of the untrained weights)',
+              option='stream.seed'),
+    Parameter('top_k', 3, 'Trajectory candidates published on ~/trajectory_candidates',
+              bounds=(1, 20), option='stream.top_k'),
+    Parameter('sync_slop', 0.1, 'Largest spread (s) of the camera stamps in one synchronised set',
+              bounds=(0.0, 1.0), live=True, option='pipeline.sync_slop_s'),
+    Parameter('sync_queue_size', 10, 'Messages kept per camera while waiting for a match',
+              bounds=(1, 100), option='pipeline.sync_queue_size'),
+    Parameter('model_rate_hz', 2.0, 'Model frames per second of header time (DVGT-2 was trained '
+              'at 2 Hz); 0 runs every synchronised set', bounds=(0.0, 100.0),
+              option='pipeline.model_rate_hz'),
+    Parameter('max_gap', 2.0, 'Reset the stream when accepted frames are further apart (s)',
+              bounds=(0.01, 3600.0), option='pipeline.max_gap_s'),
+    Parameter('backwards_jump', 1.0, 'A stamp older than the newest by more than this (s) is a '
+              'time jump (looping bag): queues are cleared and the stream is reset',
+              bounds=(0.0, 3600.0), option='pipeline.backwards_jump_s'),
+    Parameter('base_frame', 'base_link', 'Frame of the ego vehicle (REP-105)', check=_frame),
+    Parameter('odom_frame', 'odom', 'Frame of the accumulated odometry (REP-105)', check=_frame),
+    Parameter('points_stride', 4, 'Publish every n-th pixel of the pointmaps in each direction',
+              bounds=(1, 64), live=True, option='cloud.stride'),
+    Parameter('points_min_conf', 1.0, 'Drop points with a confidence below this (the model '
+              'gives >= 1)', bounds=(0.0, 1e6), live=True, option='cloud.min_confidence'),
+    Parameter('points_max_range', 80.0, 'Drop points farther than this from base_link (m); '
+              '0 = no limit', bounds=(0.0, 1e4), live=True, option='cloud.max_range'),
+    Parameter('resize_backend', 'pil', 'Image resize: pil = bit-exact with the official loader, '
+              'torch = faster, within 2/255', choices=RESIZE_BACKENDS,
+              option='stream.resize_backend'),
+    Parameter('decode_threads', 2, 'Threads decoding and resizing camera images', bounds=(1, 32),
+              option='pipeline.decode_threads'),
+    Parameter('publish_tf', False, 'Broadcast odom -> base_link on /tf (needs tf2_ros; off by '
+              'default so it never fights an existing localisation)'),
+    Parameter('odometry_topic', '', 'nav_msgs/Odometry for the ego-status input (checkpoints '
+              'fine-tuned with ego status); empty: none', check=_topic),
+    Parameter('acceleration_topic', '', 'geometry_msgs/AccelStamped for the ego status; empty: '
+              'differentiate the odometry velocity', check=_topic),
+    Parameter('command_topic', '', 'std_msgs/UInt8 driving command (0 left, 1 straight, 2 right, '
+              '3 unknown); empty: unknown', check=_topic),
+    Parameter('command_order', 'navsim', 'One-hot command order of the checkpoint',
+              choices=tuple(sorted(COMMAND_ORDERS)), option='pipeline.command_order'),
+    Parameter('camera_timeout', 1.0, 'Warn when a camera has been silent for longer (s, wall '
+              'clock)', bounds=(0.05, 3600.0)),
+    Parameter('warmup', True, 'Run one frame before subscribing so the first real frame is not '
+              'slow'),
+    Parameter('untrained_warning_period', 30.0, 'Repeat the UNTRAINED warning this often (s)',
+              bounds=(1.0, 86400.0)),
+)
+
+#: name -> Parameter, in declaration order.
+BY_NAME: dict[str, Parameter] = {p.name: p for p in PARAMETERS}
+#: The option groups of `Parameter.option` and the runtime class each one fills.
+OPTION_GROUPS = ('stream', 'pipeline', 'cloud')
+
+Settings = make_dataclass(
+    'Settings', [(p.name, tuple if p.kind is list else p.kind) for p in PARAMETERS], frozen=True,
+    namespace={'__doc__': 'Validated values of every entry of PARAMETERS (same names; string '
+                          'arrays as tuples). Build it with `settings_from_mapping`.',
+               '__module__': __name__})
 
 
 def check(name: str, value: Any) -> str | None:
     """Return why `value` is invalid for setting `name`, or None when it is fine."""
-    choices = {'preset': PRESETS, 'noise': NOISE, 'resize_backend': RESIZE_BACKENDS,
-               'command_order': COMMAND_ORDERS, 'dtype': ('auto', 'float32', 'bfloat16')}
-    if name not in DECLARATIONS:
+    parameter = BY_NAME.get(name)
+    if parameter is None:
         return f'unknown setting {name!r}'
-    if name in choices and value not in choices[name]:
-        return f'{name} must be one of {sorted(choices[name])}, got {value!r}'
-    if name == 'device' and not (value in ('auto', 'cpu', 'cuda') or (
-            isinstance(value, str) and value.startswith('cuda:') and value[5:].isdigit())):
-        return f'device must be {DEVICES_HELP}, got {value!r}'
-    if name == 'camera_topics' and (not value or any(not t for t in value)):
-        return f'camera_topics must list at least one non-empty topic, got {list(value)!r}'
-    if name in ('base_frame', 'odom_frame') and not value:
-        return f'{name} must not be empty'
-    default, _, _, bounds = DECLARATIONS[name]
-    if isinstance(default, bool) != isinstance(value, bool) or (
-            isinstance(default, int) and not isinstance(value, int)) or (
-            isinstance(default, float) and not isinstance(value, (int, float))) or (
-            isinstance(default, str) and not isinstance(value, str)) or (
-            isinstance(default, list) and not isinstance(value, (list, tuple))):
-        return f'{name} must be a {type(default).__name__}, got {value!r}'
-    if bounds is not None and not bounds[0] <= value <= bounds[1]:
-        return f'{name} must lie in [{bounds[0]}, {bounds[1]}], got {value!r}'
-    return None
+    return parameter.reason(value)
 
 
 def settings_from_mapping(values: Mapping[str, Any]) -> Settings:
@@ -160,7 +229,7 @@ def settings_from_mapping(values: Mapping[str, Any]) -> Settings:
     Raises:
         RuntimeInputError: an unknown name or an invalid value, both named in the message.
     """
-    merged = {name: spec[0] for name, spec in DECLARATIONS.items()}
+    merged = {p.name: p.default for p in PARAMETERS}
     merged.update(values)
     for name, value in merged.items():
         reason = check(name, value)
@@ -171,29 +240,131 @@ def settings_from_mapping(values: Mapping[str, Any]) -> Settings:
     if not transports:
         transports = tuple('compressed' if t.rstrip('/').endswith('/compressed') else 'raw'
                            for t in topics)
-    if len(transports) != len(topics) or set(transports) - {'raw', 'compressed'}:
+    if len(transports) != len(topics):
         raise RuntimeInputError(f'camera_transports must be empty or one of raw/compressed per '
                                 f'camera topic ({len(topics)} topics), got {list(transports)!r}')
-    if len(set(topics)) != len(topics):
-        raise RuntimeInputError(f'camera_topics contains duplicates: {list(topics)!r}')
     merged.update(camera_topics=topics, camera_transports=transports)
-    for f in fields(Settings):
-        if f.type == 'float':
-            merged[f.name] = float(merged[f.name])
+    for p in PARAMETERS:
+        if p.kind is float:
+            merged[p.name] = float(merged[p.name])
     return Settings(**merged)
 
 
+def split_known(values: Mapping[str, Any]) -> tuple[dict[str, Any], list[str]]:
+    """Separate our settings from names we do not know (rclpy's own ones are dropped silently).
+
+    Returns:
+        (the known name -> value pairs, the unknown names, sorted).
+    """
+    known = {k: v for k, v in values.items() if k in BY_NAME}
+    unknown = sorted(k for k in values if k not in BY_NAME and k not in ROS_OWN_PARAMETERS)
+    return known, unknown
+
+
+def options_for(settings: Settings, group: str) -> dict[str, Any]:
+    """Return the runtime option fields of one group, named as that option class names them.
+
+    Args:
+        settings: validated settings.
+        group: 'stream' (StreamOptions), 'pipeline' (PipelineOptions) or 'cloud' (CloudFilter).
+
+    Returns:
+        field -> value of every parameter whose `option` is in `group`.
+    """
+    if group not in OPTION_GROUPS:
+        raise RuntimeInputError(f'option group must be one of {OPTION_GROUPS}, got {group!r}')
+    return {p.option.split('.', 1)[1]: getattr(settings, p.name) for p in PARAMETERS
+            if p.option and p.option.split('.', 1)[0] == group}
+
+
+def replace_settings(settings: Settings, changes: Mapping[str, Any]) -> Settings:
+    """Return `settings` with `changes` applied, validated as a whole (RuntimeInputError)."""
+    values = {f.name: getattr(settings, f.name) for f in fields(settings)}
+    values.update(changes)
+    return settings_from_mapping(values)
+
+
+# -- parameter files and -p NAME:=VALUE --------------------------------------------------------
+
 def load_params_yaml(path: str | Path, node_name: str = NODE_NAME) -> dict[str, Any]:
-    """Read the ros__parameters of `node_name` (or of '/**') from a ROS params file."""
+    """Read the ros__parameters of `node_name` (or of '/**') from a ROS params file.
+
+    Raises:
+        RuntimeInputError: the file is missing or not YAML, or has no section for the node.
+    """
     try:
-        data = yaml.safe_load(Path(path).read_text()) or {}
-    except (OSError, yaml.YAMLError) as exc:
+        data = yaml.safe_load(Path(path).read_text())
+    except (OSError, UnicodeDecodeError) as exc:
         raise RuntimeInputError(f'cannot read parameter file {str(path)!r}: {exc}') from None
+    except yaml.YAMLError as exc:
+        where = getattr(exc, 'problem_mark', None)
+        line = f' (line {where.line + 1})' if where is not None else ''
+        raise RuntimeInputError(f'parameter file {str(path)!r} is not valid YAML{line}: '
+                                f'{getattr(exc, "problem", None) or exc}') from None
+    data = data if isinstance(data, Mapping) else {}
     values: dict[str, Any] = {}
+    found = False
     for key in ('/**', node_name, f'/{node_name}'):
-        section = data.get(key, {})
-        if isinstance(section, Mapping):
-            values.update(section.get('ros__parameters', {}) or {})
-    if not values:
-        raise RuntimeInputError(f'{str(path)!r} has no ros__parameters for {node_name!r} or "/**"')
+        section = data.get(key)
+        if isinstance(section, Mapping) and isinstance(section.get('ros__parameters'), Mapping):
+            values.update(section['ros__parameters'])
+            found = True
+    if not found:
+        raise RuntimeInputError(f'{str(path)!r} has no ros__parameters for {node_name!r} or '
+                                f'"/**" (sections found: {sorted(map(str, data))!r})')
     return values
+
+
+def parse_overrides(items: Iterable[str]) -> dict[str, Any]:
+    """Parse -p NAME:=VALUE pairs (values parsed as YAML, like ROS does)."""
+    values = {}
+    for item in items:
+        if ':=' not in item:
+            raise RuntimeInputError(f'parameter override {item!r} must look like NAME:=VALUE')
+        name, text = item.split(':=', 1)
+        try:
+            values[name] = yaml.safe_load(text) if text else ''
+        except yaml.YAMLError:
+            raise RuntimeInputError(f'parameter override {item!r}: the value is not YAML') \
+                from None
+    return values
+
+
+def load_settings(params_file: str | Path | None, overrides: Iterable[str] = (),
+                  warn: Callable[[str], None] | None = None) -> Settings:
+    """Build Settings from a node parameter file plus -p NAME:=VALUE overrides (runner's way).
+
+    Names rclpy declares itself (use_sim_time) are accepted and ignored; other unknown names are
+    ignored with a warning naming them, as the node does.
+
+    Args:
+        params_file: the node's YAML parameter file (None: defaults).
+        overrides: 'NAME:=VALUE' strings, applied after the file.
+        warn: called with one line about ignored names (default: no warning).
+
+    Raises:
+        RuntimeInputError: an unreadable file or an invalid value, named.
+    """
+    values = load_params_yaml(params_file) if params_file is not None else {}
+    values.update(parse_overrides(overrides))
+    known, unknown = split_known(values)
+    if unknown and warn is not None:
+        warn(f'ignoring unknown parameter(s) {unknown!r} (not settings of {NODE_NAME})')
+    return settings_from_mapping(known)
+
+
+# -- documentation ------------------------------------------------------------------------------
+
+def markdown_table() -> str:
+    """Return the README parameter table (test/test_readme.py asserts the README holds it)."""
+    lines = ['| name | default | range / choices | | description |',
+             '| --- | --- | --- | --- | --- |']
+    for p in PARAMETERS:
+        limits = ''
+        if p.bounds is not None:
+            limits = f'{p.bounds[0]} .. {p.bounds[1]}'
+        if p.choices is not None:
+            limits = ', '.join(f'`{c}`' for c in p.choices)
+        lines.append(f'| `{p.name}` | `{p.default!r}` | {limits} | '
+                     f'{"live" if p.live else "restart"} | {p.description} |')
+    return '\n'.join(lines)

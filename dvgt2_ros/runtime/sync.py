@@ -18,6 +18,7 @@ from collections import deque
 from dataclasses import dataclass, field
 from typing import Any, Generic, TypeVar
 
+from dvgt2_ros.geometry import NS_PER_S
 from dvgt2_ros.runtime.errors import RuntimeInputError
 
 Item = TypeVar('Item')
@@ -128,7 +129,7 @@ class RateSampler:
     """
 
     def __init__(self, rate_hz: float):
-        self.period_ns = int(1e9 / rate_hz) if rate_hz > 0 else 0
+        self.period_ns = int(NS_PER_S / rate_hz) if rate_hz > 0 else 0
         self.last_accepted_ns: int | None = None
         self.last_seen_ns: int | None = None
         self.spacing_ns: float | None = None

@@ -5,6 +5,7 @@
 import io
 
 from diagnostic_msgs.msg import DiagnosticArray
+from dvgt2_ros.geometry import NS_PER_S, stamp_to_ns
 from dvgt2_ros.ros import messages
 from dvgt2_ros.ros.dvgt2_node import Dvgt2Node
 from dvgt2_ros.runtime import RuntimeInputError
@@ -25,7 +26,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import CompressedImage, Image, PointCloud2
 from visualization_msgs.msg import MarkerArray
 
-NS = 1_000_000_000
+NS = NS_PER_S
 OUTPUTS = {'points': PointCloud2, 'ego_motion': PoseStamped, 'odom': Odometry,
            'trajectory': Path, 'trajectory_candidates': MarkerArray}
 
@@ -54,7 +55,7 @@ class Rig(Node):
         self.create_subscription(DiagnosticArray, '/diagnostics', self.diagnostics.append, 10)
 
     def stamps(self, name):
-        return [messages.to_ns(m.header.stamp) for m in self.received[name]]
+        return [stamp_to_ns(m.header.stamp) for m in self.received[name]]
 
 
 def make_node(spinner, rig, transport, **overrides):
@@ -108,7 +109,7 @@ def payload_messages(rig, transport, stamp_ns, rng, corrupt=None, skip=()):
     for i, (pub, msg) in enumerate(zip(rig.pubs, msgs)):
         if i not in skip:
             pub.publish(msg)
-    return SyncedSet(stamp_ns=stamp_ns, stamps_ns=[messages.to_ns(m.header.stamp) for m in msgs],
+    return SyncedSet(stamp_ns=stamp_ns, stamps_ns=[stamp_to_ns(m.header.stamp) for m in msgs],
                      items=payloads)
 
 
@@ -123,7 +124,7 @@ def check_outputs(rig, node, reference, expected_sets, waiter, first_index=0):
         motion, odom = rig.received['ego_motion'][k], rig.received['odom'][k]
         markers = rig.received['trajectory_candidates'][k]
         for msg in (cloud, path, motion, odom):
-            assert messages.to_ns(msg.header.stamp) == stamp
+            assert stamp_to_ns(msg.header.stamp) == stamp
         assert cloud.header.frame_id == path.header.frame_id == motion.header.frame_id == (
             'base_link')
         assert odom.header.frame_id == 'odom' and odom.child_frame_id == 'base_link'
@@ -134,7 +135,7 @@ def check_outputs(rig, node, reference, expected_sets, waiter, first_index=0):
         assert cloud.row_step == 24 * cloud.width and len(cloud.data) == cloud.row_step
         assert bytes(cloud.data) == expected.cloud.tobytes()
         assert len(path.poses) == 8
-        assert [messages.to_ns(p.header.stamp) - stamp for p in path.poses] == [
+        assert [stamp_to_ns(p.header.stamp) - stamp for p in path.poses] == [
             (i + 1) * NS // 2 for i in range(8)]
         got = np.array([[p.pose.position.x, p.pose.position.y] for p in path.poses])
         np.testing.assert_allclose(got, expected.frame.trajectory[:, :2], atol=1e-5)
@@ -221,6 +222,13 @@ def test_parameters_are_validated_at_set_time(rig_factory):
     assert not result.successful and 'read-only' in result.reason
     result = node.set_parameters([Parameter('sync_slop', value=0.25)])[0]
     assert result.successful and node.pipeline.sync.slop_ns == 250_000_000
+    assert node.settings.sync_slop == 0.25 and node.settings.points_stride == 2
+    # rclpy's own parameters are not ours to refuse (before: "unknown setting 'use_sim_time'")
+    result = node.set_parameters([Parameter('use_sim_time', value=False)])[0]
+    assert result.successful, result.reason
+    result = node.set_parameters([Parameter('points_max_range', value=float('nan'))])[0]
+    assert not result.successful and 'points_max_range' in result.reason
+    assert node.pipeline.options.cloud_filter.max_range == 80.0
 
 
 def test_invalid_parameters_are_rejected_at_start(spinner):

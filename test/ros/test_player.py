@@ -16,6 +16,7 @@ import threading
 import time
 
 from dvgt2_ros.bag import BagError
+from dvgt2_ros.geometry import NS_PER_S
 from dvgt2_ros.ros.player import BagPlayer, main, parse_remap, plan_playback, PlayOptions
 from dvgt2_ros.ros.player import qos_from_offers
 import numpy as np
@@ -38,7 +39,7 @@ from std_msgs.msg import String
 pytestmark = pytest.mark.ros
 
 ROOT = Path(__file__).resolve().parents[2]
-NS = 1_000_000_000
+NS = NS_PER_S
 T0 = 1_700_000_000 * NS          # bag epoch: far from wall time, so sim time is recognisable
 CHATTER, CAMERA, LATCHED = '/chatter', '/camera/image/compressed', '/latched'
 CUSTOM, TF_STATIC = '/custom', '/tf_static'

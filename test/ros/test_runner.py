@@ -10,7 +10,7 @@ import time
 from dvgt2_ros.bag import nuscenes
 from dvgt2_ros.bag.sample_scene import make_sample_scene
 from dvgt2_ros.bag.topics import NUSCENES_CAMERAS, nuscenes_image_topic
-from dvgt2_ros.ros import messages
+from dvgt2_ros.geometry import stamp_to_ns
 from dvgt2_ros.ros.dvgt2_node import Dvgt2Node
 from dvgt2_ros.ros.player import BagPlayer, PlayOptions
 from dvgt2_ros.ros.runner import main as run_bag_main
@@ -59,7 +59,7 @@ def read_outputs(bag):
         for connection, t_ns, raw in reader.messages():
             msg = deserialize_message(bytes(raw), CLASSES[connection.topic])
             header = msg.markers[0].header if isinstance(msg, MarkerArray) else msg.header
-            assert messages.to_ns(header.stamp) == t_ns
+            assert stamp_to_ns(header.stamp) == t_ns
             out[connection.topic].append(msg)
     return out
 
@@ -80,7 +80,7 @@ def test_runner_writes_every_frame_of_the_node_topics(scene_bag, tmp_path):
     for topic, msgs in outputs.items():
         headers = [m.markers[0].header if topic.endswith('candidates') else m.header
                    for m in msgs]
-        assert [messages.to_ns(h.stamp) for h in headers] == stamps, topic
+        assert [stamp_to_ns(h.stamp) for h in headers] == stamps, topic
     results = np.load(tmp_path / 'run.npz')
     assert results['trajectory'].shape == (FRAMES, 8, 3)
     assert results['stamp_ns'].tolist() == stamps

@@ -7,7 +7,9 @@ from pathlib import Path
 from dvgt2_ros.bag.topics import (NUSCENES_CAMERAS, nuscenes_image_topic, OPENSCENE_CAMERAS,
                                   openscene_image_topic)
 from dvgt2_ros.runtime import RuntimeInputError
-from dvgt2_ros.runtime.settings import (DECLARATIONS, load_params_yaml, settings_from_mapping)
+from dvgt2_ros.runtime.settings import (BY_NAME, load_params_yaml, load_settings, options_for,
+                                        PARAMETERS, parse_overrides, replace_settings,
+                                        settings_from_mapping)
 import pytest
 
 CONFIG = Path(__file__).resolve().parents[2] / 'config'
@@ -18,7 +20,7 @@ CONFIG = Path(__file__).resolve().parents[2] / 'config'
     ('openscene.yaml', OPENSCENE_CAMERAS, openscene_image_topic)])
 def test_presets_use_the_converter_topics_in_model_view_order(name, cameras, topic):
     values = load_params_yaml(CONFIG / name)
-    assert set(values) <= set(DECLARATIONS)
+    assert set(values) <= set(BY_NAME)
     settings = settings_from_mapping(values)
     assert settings.camera_topics == tuple(topic(c) for c in cameras)
     assert settings.camera_transports == ('compressed',) * len(cameras)
@@ -45,6 +47,14 @@ def test_defaults_and_wildcard_sections(tmp_path):
     ({'camera_topics': ['a'], 'camera_transports': ['raw', 'raw']}, 'one of raw/compressed'),
     ({'sync_slop': -1.0}, 'sync_slop'),
     ({'bogus': 1}, "unknown setting 'bogus'"),
+    ({'window': 'four'}, "window must be a int, got 'four'"),
+    ({'window': 100}, r'window must lie in \[1, 47\], got 100'),
+    ({'points_max_range': float('nan')}, 'points_max_range must be a finite number, got nan'),
+    ({'camera_topics': ['bad topic!']}, r"invalid ROS topic names \['bad topic!'\]"),
+    ({'camera_topics': ['cam/1image']}, 'invalid ROS topic names'),
+    ({'odometry_topic': 'odom//x'}, 'not a valid ROS topic name'),
+    ({'camera_transports': ['jpeg']}, "one of \\['raw', 'compressed'\\]"),
+    ({'base_frame': ''}, 'base_frame must not be empty'),
 ])
 def test_invalid_values_are_named(values, match):
     with pytest.raises(RuntimeInputError, match=match):
@@ -55,5 +65,49 @@ def test_unreadable_parameter_files(tmp_path):
     with pytest.raises(RuntimeInputError, match='cannot read'):
         load_params_yaml(tmp_path / 'missing.yaml')
     (tmp_path / 'other.yaml').write_text('other_node:\n  ros__parameters: {a: 1}\n')
-    with pytest.raises(RuntimeInputError, match="no ros__parameters for 'dvgt2'"):
+    with pytest.raises(RuntimeInputError, match="no ros__parameters for 'dvgt2'.*'other_node'"):
         load_params_yaml(tmp_path / 'other.yaml')
+    (tmp_path / 'flat.yaml').write_text('window: 3\n')
+    with pytest.raises(RuntimeInputError, match='no ros__parameters'):
+        load_params_yaml(tmp_path / 'flat.yaml')
+    (tmp_path / 'broken.yaml').write_text('dvgt2:\n  ros__parameters:\n    window: [3\n')
+    with pytest.raises(RuntimeInputError, match=r"'.*broken.yaml' is not valid YAML \(line \d+\)"):
+        load_params_yaml(tmp_path / 'broken.yaml')
+    (tmp_path / 'binary.yaml').write_bytes(b'\xff\xfe\x00garbage')
+    with pytest.raises(RuntimeInputError, match='binary.yaml'):
+        load_params_yaml(tmp_path / 'binary.yaml')
+
+
+def test_every_parameter_is_declared_once_with_a_consistent_spec():
+    assert len(BY_NAME) == len(PARAMETERS)
+    for parameter in PARAMETERS:
+        assert parameter.reason(parameter.default) is None, parameter.name
+        assert parameter.description and parameter.kind in (bool, int, float, str, list)
+        if parameter.live:
+            assert parameter.option and parameter.option.split('.')[0] in ('pipeline', 'cloud')
+
+
+def test_options_come_from_the_declarations():
+    settings = settings_from_mapping({'window': 3, 'sync_slop': 0.2, 'points_stride': 2})
+    assert options_for(settings, 'stream')['window'] == 3
+    assert options_for(settings, 'pipeline')['sync_slop_s'] == 0.2
+    assert options_for(settings, 'cloud') == {'stride': 2, 'min_confidence': 1.0,
+                                              'max_range': 80.0}
+    changed = replace_settings(settings, {'points_stride': 8})
+    assert changed.points_stride == 8 and changed.window == 3
+    with pytest.raises(RuntimeInputError, match='points_stride'):
+        replace_settings(settings, {'points_stride': 0})
+
+
+def test_runner_settings_warn_about_unknown_names_and_accept_rclpy_ones(tmp_path):
+    path = tmp_path / 'p.yaml'
+    path.write_text('dvgt2:\n  ros__parameters:\n    window: 3\n    use_sim_time: true\n'
+                    '    windw: 5\n')
+    warnings = []
+    settings = load_settings(path, ['seed:=7'], warn=warnings.append)
+    assert settings.window == 3 and settings.seed == 7
+    assert warnings == ["ignoring unknown parameter(s) ['windw'] (not settings of dvgt2)"]
+    assert parse_overrides(['camera_topics:=[a, b]', 'checkpoint:=']) == {
+        'camera_topics': ['a', 'b'], 'checkpoint': ''}
+    with pytest.raises(RuntimeInputError, match='NAME:=VALUE'):
+        parse_overrides(['window=3'])

@@ -1,0 +1,103 @@
+# Copyright 2026 The dvgt2_ros Authors
+# SPDX-License-Identifier: Apache-2.0
+"""dvgt2_node start-up on bad parameters: one line naming the value, exit code 2, no traceback.
+
+The node runs as a subprocess (`python -m dvgt2_ros.ros.dvgt2_node`, the same module the
+installed executable calls) on a test domain kept on localhost.
+"""
+
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+import torch
+
+ROOT = Path(__file__).resolve().parents[2]
+DOMAIN = 65
+NODE = [sys.executable, '-m', 'dvgt2_ros.ros.dvgt2_node']
+
+
+def node_env():
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', ROS_DOMAIN_ID=str(DOMAIN))
+    env.pop('ROS_LOCALHOST_ONLY', None)
+    return env
+
+
+def params_file(tmp_path, body):
+    path = tmp_path / 'params.yaml'
+    path.write_text(body)
+    return str(path)
+
+
+CASES = {
+    'yaml syntax error': (lambda t: ['--params-file', params_file(
+        t, 'dvgt2:\n  ros__parameters:\n    window: [4\n')], 'is not valid YAML (line'),
+    'missing yaml': (lambda t: ['--params-file', str(t / 'nope.yaml')],
+                     'cannot read parameter file'),
+    'window is a word': (lambda t: ['--params-file', params_file(
+        t, 'dvgt2:\n  ros__parameters:\n    window: "four"\n')],
+        "window must be a int, got 'four'"),
+    'window too large': (lambda t: ['--params-file', params_file(
+        t, 'dvgt2:\n  ros__parameters:\n    window: 100\n')],
+        'window must lie in [1, 47], got 100'),
+    'nan range': (lambda t: ['--params-file', params_file(
+        t, 'dvgt2:\n  ros__parameters:\n    points_max_range: .nan\n')],
+        'points_max_range must be a finite number, got nan'),
+    'bad topic name': (lambda t: ['-p', "camera_topics:=['bad topic!']"],
+                       "invalid ROS topic names ['bad topic!']"),
+    'no cameras': (lambda t: ['-p', 'camera_topics:=[]'], 'must list at least one'),
+    'file for another node': (lambda t: ['--params-file', params_file(
+        t, 'other_node:\n  ros__parameters:\n    window: 3\n')],
+        "no ros__parameters for 'dvgt2'"),
+    'malformed override': (lambda t: ['-p', 'window=3'], 'must look like NAME:=VALUE'),
+}
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize('case', sorted(CASES))
+def test_bad_start_parameters_give_one_line_and_exit_2(case, tmp_path):
+    make_args, message = CASES[case]
+    done = subprocess.run([*NODE, '--ros-args', *make_args(tmp_path)], env=node_env(),
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2, done.stderr
+    assert message in done.stderr, done.stderr
+    assert 'Traceback' not in done.stderr
+    assert done.stderr.strip().count('\n') == 0, done.stderr
+
+
+@pytest.mark.ros
+@pytest.mark.skipif(torch.cuda.is_available(), reason='this host has CUDA')
+def test_cuda_requested_without_cuda_fails_at_start():
+    done = subprocess.run([*NODE, '--ros-args', '-p', 'device:=cuda', '-p', 'warmup:=false'],
+                          env=node_env(), capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2, done.stderr
+    assert "device 'cuda' requested but CUDA is not available" in done.stderr
+    assert 'Traceback' not in done.stderr
+
+
+@pytest.mark.ros
+def test_unknown_names_are_warned_about_and_ros_names_accepted(tmp_path):
+    path = params_file(tmp_path, 'dvgt2:\n  ros__parameters:\n    windw: 5\n'
+                                 '    use_sim_time: true\n    warmup: false\n')
+    process = subprocess.Popen([*NODE, '--ros-args', '--params-file', path, '-p', 'device:=cpu',
+                                '-p', 'untrained_warning_period:=600.0'], env=node_env(),
+                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        lines, deadline = [], time.monotonic() + 120
+        while time.monotonic() < deadline and not any('ignoring unknown' in ln for ln in lines):
+            line = process.stdout.readline()
+            if not line and process.poll() is not None:
+                break
+            lines.append(line)
+        text = ''.join(lines)
+        assert "ignoring unknown parameter(s) ['windw']" in text, text
+        assert 'use_sim_time' not in text.split('ignoring unknown')[1].splitlines()[0]
+        process.send_signal(signal.SIGINT)
+        assert process.wait(timeout=30) == 0
+    finally:
+        if process.poll() is None:
+            process.kill()
