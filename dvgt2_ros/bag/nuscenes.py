@@ -2,7 +2,8 @@
 # SPDX-License-Identifier: Apache-2.0
 """Convert nuScenes scenes into rosbag2 bags (``nuscenes_to_bag``), one bag folder per scene.
 
-Reads the 13 JSON tables of ``<dataroot>/<version>/`` directly (the nuscenes-devkit is not a
+Reads the 13 JSON tables of ``<dataroot>/<version>/`` directly through
+:class:`~dvgt2_ros.bag.nuscenes_tables.NuScenesTables` (the nuscenes-devkit is not a
 dependency) and writes, with log time = header stamp everywhere (topic names from
 :mod:`dvgt2_ros.bag.topics`):
 
@@ -25,197 +26,48 @@ dependency) and writes, with log time = header stamp everywhere (topic names fro
 * with ``lidar=True``: ``/lidar_top/points`` sensor_msgs/PointCloud2 (x y z intensity ring,
   float32) at key frames.
 
-Every problem with the dataset raises :class:`BagError` naming the file and the field.
+:func:`plan_scene` plans these in named steps (cameras, lidar, ego motion, key frames,
+transforms) on the shared plan of :mod:`dvgt2_ros.bag.convert`. Every problem with the
+dataset raises :class:`BagError` naming the file and the field.
 """
 
 from __future__ import annotations
 
 import argparse
 from dataclasses import dataclass, field
-import json
 from pathlib import Path
 import re
 import sys
-from typing import Callable, Optional
+from typing import Callable, NamedTuple, Optional
 
-from dvgt2_ros.bag.builders import make_accel, make_camera_info, make_compressed_image
 from dvgt2_ros.bag.builders import make_delete_all_marker, make_marker, make_marker_array
-from dvgt2_ros.bag.builders import make_odometry, make_path, make_point_cloud, make_string
-from dvgt2_ros.bag.builders import make_tf_message, make_transform, make_uint8
+from dvgt2_ros.bag.builders import make_point_cloud
+from dvgt2_ros.bag.convert import add_camera_image, add_ego_frame, add_ego_transform
+from dvgt2_ros.bag.convert import add_static_transforms, convert_many, future_pose, Plan
+from dvgt2_ros.bag.convert import read_bytes, write_plan
 from dvgt2_ros.bag.errors import BagError
-from dvgt2_ros.bag.topics import BASE_FRAME, camera_frame_id, camera_info_topic
+from dvgt2_ros.bag.nuscenes_tables import NuScenesTables, read_json_list
+from dvgt2_ros.bag.topics import BASE_FRAME, camera_frame_id
 from dvgt2_ros.bag.topics import COMMAND_LEFT, COMMAND_RIGHT, COMMAND_STRAIGHT, COMMAND_UNKNOWN
-from dvgt2_ros.bag.topics import DATASET_FRAME, EGO_ACCEL, EGO_COMMAND, EGO_ODOM, GT_BOXES
-from dvgt2_ros.bag.topics import GT_EGO_FUTURE, LIDAR_POINTS, MAP_FRAME, NUSCENES_CAMERAS
-from dvgt2_ros.bag.topics import nuscenes_image_topic, TF, TF_STATIC
-from dvgt2_ros.bag.writer import add_output_arguments, BagWriter
+from dvgt2_ros.bag.topics import GT_BOXES, LIDAR_POINTS, MAP_FRAME, NUSCENES_CAMERAS
+from dvgt2_ros.bag.topics import nuscenes_image_topic
+from dvgt2_ros.bag.writer import add_output_arguments
 from dvgt2_ros.cli import run_main
-from dvgt2_ros.geometry import matrix_to_quat, quat_to_matrix
-from dvgt2_ros.json_io import plain
+from dvgt2_ros.geometry import matrix_to_quat, matrix_yaw
+from dvgt2_ros.model.ego_status import COMMANDS
 import numpy as np
-from tqdm import tqdm
 
-TABLE_NAMES = ('category', 'attribute', 'visibility', 'instance', 'sensor', 'calibrated_sensor',
-               'ego_pose', 'log', 'scene', 'sample', 'sample_data', 'sample_annotation', 'map')
 LIDAR_CHANNEL = 'LIDAR_TOP'
 FUTURE_STEPS = 6                   # 3 s at 2 Hz (UniAD / VAD / DVGT planning horizon)
 COMMAND_LATERAL_M = 2.0            # VAD rule threshold on the lateral offset in LIDAR_TOP
 CAN_MAX_OFFSET_US = 100_000        # nearest CAN pose message must be within 0.1 s
 # Scenes without CAN bus data (datasets.md section 1.4: 161-176 except 169, and 309-314).
 CAN_BLACKLIST = frozenset([*range(161, 169), *range(170, 177), *range(309, 315)])
-COMMAND_NAMES = {COMMAND_LEFT: 'left', COMMAND_STRAIGHT: 'straight', COMMAND_RIGHT: 'right',
-                 COMMAND_UNKNOWN: 'unknown'}
 LIDAR_DTYPE = np.dtype([('x', '<f4'), ('y', '<f4'), ('z', '<f4'), ('intensity', '<f4'),
                         ('ring', '<f4')])
 _CATEGORY_COLOURS = {'vehicle': (1.0, 0.55, 0.0), 'human': (0.1, 0.55, 1.0),
                      'movable_object': (0.9, 0.85, 0.1), 'animal': (0.6, 0.3, 0.85),
                      'static_object': (0.6, 0.6, 0.6)}
-
-# Order of messages that share a stamp: transforms first, then frame-level messages, images.
-_RANK = {TF_STATIC: 0, TF: 1, DATASET_FRAME: 2, EGO_ODOM: 3, EGO_ACCEL: 4, EGO_COMMAND: 5,
-         GT_EGO_FUTURE: 6, GT_BOXES: 7, LIDAR_POINTS: 9}
-
-
-def read_json_list(path: Path, what: str) -> list:
-    """Load a JSON file that must hold a list; BagError names the file and what it is."""
-    try:
-        with open(path, encoding='utf-8') as f:
-            rows = json.load(f)
-    except (OSError, ValueError) as err:
-        raise BagError(f'{str(path)!r}: cannot read {what}: {err}') from err
-    if not isinstance(rows, list):
-        raise BagError(f'{str(path)!r}: {what} is not a JSON list')
-    return rows
-
-
-class NuScenesTables:
-    """The 13 JSON tables of one nuScenes version, indexed by token.
-
-    Args:
-        dataroot: nuScenes root (holds ``<version>/``, ``samples/``, ``sweeps/``, ...).
-        version: table folder, e.g. 'v1.0-mini'.
-
-    Raises:
-        BagError: for a missing folder or table, invalid JSON, or a record without token.
-    """
-
-    def __init__(self, dataroot, version: str):
-        self.dataroot = Path(dataroot)
-        self.version = version
-        table_dir = self.dataroot / version
-        if not table_dir.is_dir():
-            raise BagError(f'{str(table_dir)!r}: nuScenes table folder not found '
-                           f'(check --dataroot and --version)')
-        self.rows: dict[str, list] = {}
-        self.index: dict[str, dict] = {}
-        for name in TABLE_NAMES:
-            path = table_dir / f'{name}.json'
-            if not path.is_file():
-                raise BagError(f'{str(path)!r}: missing table {name!r}')
-            rows = read_json_list(path, f'table {name!r}')
-            index = {}
-            for i, rec in enumerate(rows):
-                if not isinstance(rec, dict) or 'token' not in rec:
-                    raise BagError(f"{str(path)!r}: record {i} has no field 'token'")
-                index[rec['token']] = rec
-            self.rows[name] = rows
-            self.index[name] = index
-        self._sd_by_sample: Optional[dict] = None
-        self._ann_by_sample: Optional[dict] = None
-
-    def file(self, table: str) -> str:
-        """Path of a table file relative to the dataroot, for messages."""
-        return f'{self.version}/{table}.json'
-
-    def field(self, table: str, rec: dict, key: str):
-        """Return ``rec[key]``.
-
-        Raises:
-            BagError: naming the table file, record and field when it is missing.
-        """
-        try:
-            return rec[key]
-        except KeyError:
-            raise BagError(f'{self.file(table)}: {table} {rec.get("token")!r} has no field '
-                           f'{key!r}') from None
-
-    def ref(self, table: str, rec: dict, key: str, target: str) -> dict:
-        """Follow the token in ``rec[key]`` into table ``target``.
-
-        Raises:
-            BagError: naming both files and the field when the token is missing.
-        """
-        token = self.field(table, rec, key)
-        found = self.index[target].get(token)
-        if found is None:
-            raise BagError(f'{self.file(table)}: {table} {rec.get("token")!r} field {key!r} '
-                           f'points at {target} {token!r}, which is not in '
-                           f'{self.file(target)}')
-        return found
-
-    def scene(self, name: str) -> dict:
-        """Return the scene record called ``name``.
-
-        Raises:
-            BagError: listing the known scene names.
-        """
-        for rec in self.rows['scene']:
-            if rec.get('name') == name:
-                return rec
-        names = sorted(str(r.get('name')) for r in self.rows['scene'])
-        shown = ', '.join(names[:12]) + (', ...' if len(names) > 12 else '')
-        raise BagError(f'{self.file("scene")}: no scene named {name!r} (known: {shown})')
-
-    def sample_data_of(self, sample_token: str) -> list:
-        """Return every sample_data record (key frame or sweep) of a sample."""
-        if self._sd_by_sample is None:
-            groups: dict[str, list] = {}
-            for rec in self.rows['sample_data']:
-                groups.setdefault(self.field('sample_data', rec, 'sample_token'), []).append(rec)
-            self._sd_by_sample = groups
-        return self._sd_by_sample.get(sample_token, [])
-
-    def annotations_of(self, sample_token: str) -> list:
-        """Return the sample_annotation records of a sample."""
-        if self._ann_by_sample is None:
-            groups: dict[str, list] = {}
-            for rec in self.rows['sample_annotation']:
-                key = self.field('sample_annotation', rec, 'sample_token')
-                groups.setdefault(key, []).append(rec)
-            self._ann_by_sample = groups
-        return self._ann_by_sample.get(sample_token, [])
-
-    def channel(self, sd: dict) -> str:
-        """Sensor channel of a sample_data record (through calibrated_sensor and sensor)."""
-        cs = self.ref('sample_data', sd, 'calibrated_sensor_token', 'calibrated_sensor')
-        sensor = self.ref('calibrated_sensor', cs, 'sensor_token', 'sensor')
-        return self.field('sensor', sensor, 'channel')
-
-    def ego_pose(self, sd: dict) -> tuple:
-        """Return (translation [3], rotation [3, 3]) of a sample_data's ego pose (ego -> map)."""
-        pose = self.ref('sample_data', sd, 'ego_pose_token', 'ego_pose')
-        return self.rigid('ego_pose', pose)
-
-    def calibration(self, sd: dict) -> tuple:
-        """Return (translation [3], rotation [3, 3], record) of a sample_data's sensor -> ego."""
-        cs = self.ref('sample_data', sd, 'calibrated_sensor_token', 'calibrated_sensor')
-        t, r = self.rigid('calibrated_sensor', cs)
-        return t, r, cs
-
-    def rigid(self, table: str, rec: dict) -> tuple:
-        """Return (translation [3], rotation [3, 3]) of a record with translation + rotation."""
-        trans = np.asarray(self.field(table, rec, 'translation'), dtype=np.float64)
-        quat = self.field(table, rec, 'rotation')
-        if trans.shape != (3,) or np.asarray(quat).shape != (4,):
-            raise BagError(f'{self.file(table)}: {table} {rec.get("token")!r} needs translation '
-                           f'[3] and rotation [4] (w, x, y, z), got {trans.tolist()!r}, '
-                           f'{quat!r}')
-        try:
-            rot = quat_to_matrix(quat)
-        except BagError as err:
-            raise BagError(f'{self.file(table)}: {table} {rec.get("token")!r} field '
-                           f'{"rotation"!r}: {err}') from None
-        return trans, rot
 
 
 @dataclass
@@ -246,34 +98,17 @@ class _KeyFrame:
     rotation: np.ndarray     # [3, 3] map <- ego
 
 
-def _scene_samples(tables: NuScenesTables, scene: dict) -> list:
-    """Walk the scene's samples from first_sample_token along ``next``."""
-    samples = []
-    seen = set()
-    token = tables.field('scene', scene, 'first_sample_token')
-    field_name = 'first_sample_token'
-    prev = scene
-    prev_table = 'scene'
-    while token:
-        if token in seen:
-            raise BagError(f'{tables.file("sample")}: sample {token!r} repeats in the '
-                           f'next-chain of scene {scene.get("name")!r}')
-        seen.add(token)
-        rec = tables.index['sample'].get(token)
-        if rec is None:
-            raise BagError(f'{tables.file(prev_table)}: {prev_table} {prev.get("token")!r} '
-                           f'field {field_name!r} points at sample {token!r}, which is not in '
-                           f'{tables.file("sample")}')
-        if tables.field('sample', rec, 'scene_token') != scene['token']:
-            raise BagError(f'{tables.file("sample")}: sample {token!r} field {"scene_token"!r} '
-                           f'is not scene {scene["token"]!r} ({scene.get("name")!r})')
-        samples.append(rec)
-        prev, prev_table, field_name = rec, 'sample', 'next'
-        token = tables.field('sample', rec, 'next')
-    if not samples:
-        raise BagError(f'{tables.file("scene")}: scene {scene.get("name")!r} has no samples')
-    return samples
+class _Motion(NamedTuple):
+    """Ego motion of one key frame, in base_link, and where it came from."""
 
+    source: str                   # 'can_bus' or 'finite_difference'
+    can_offset_us: Optional[int]  # nearest CAN message time - key frame time
+    linear: np.ndarray            # [3] m/s
+    angular: np.ndarray           # [3] rad/s
+    accel: np.ndarray             # [3] m/s^2
+
+
+# -- reading the scene ----------------------------------------------------------------------------
 
 def _key_frames(tables: NuScenesTables, scene: dict) -> tuple:
     """Return (key frames, camera sweeps) of a scene.
@@ -282,7 +117,7 @@ def _key_frames(tables: NuScenesTables, scene: dict) -> tuple:
     """
     frames = []
     sweeps = []
-    for i, sample in enumerate(_scene_samples(tables, scene)):
+    for i, sample in enumerate(tables.scene_samples(scene)):
         cams: dict = {}
         lidar = None
         for sd in tables.sample_data_of(sample['token']):
@@ -314,6 +149,49 @@ def _key_frames(tables: NuScenesTables, scene: dict) -> tuple:
                                   NUSCENES_CAMERAS.index(item[0])))
     return frames, sweeps
 
+
+def _static_calibration(tables: NuScenesTables, frames: list, sweeps: list) -> dict:
+    """Channel -> (translation, rotation, calibrated_sensor) of the scene, checked constant.
+
+    Raises:
+        BagError: if a channel's calibration changes within the scene.
+    """
+    calib: dict = {}
+    records = [(ch, sd) for f in frames for ch, sd in f.cameras.items()]
+    records += [(LIDAR_CHANNEL, f.lidar) for f in frames if f.lidar is not None]
+    records += sweeps
+    for channel, sd in records:
+        t, r, cs = tables.calibration(sd)
+        if channel not in calib:
+            calib[channel] = (t, r, cs)
+            continue
+        t0, r0, cs0 = calib[channel]
+        if cs['token'] != cs0['token'] and not (np.allclose(t, t0, atol=1e-6)
+                                                and np.allclose(r, r0, atol=1e-6)):
+            raise BagError(f'{tables.file("calibrated_sensor")}: the calibration of {channel} '
+                           f'changes within the scene ({cs0["token"]!r} vs {cs["token"]!r}, '
+                           f'sample_data {sd["token"]!r} field {"calibrated_sensor_token"!r})')
+    return calib
+
+
+def _intrinsics(tables: NuScenesTables, cs: dict, channel: str) -> np.ndarray:
+    k = np.asarray(tables.field('calibrated_sensor', cs, 'camera_intrinsic'), dtype=np.float64)
+    if k.shape != (3, 3):
+        raise BagError(f'{tables.file("calibrated_sensor")}: calibrated_sensor '
+                       f'{cs["token"]!r} ({channel}) field {"camera_intrinsic"!r} is not 3x3: '
+                       f'{k.tolist()!r}')
+    return k
+
+
+def _read_lidar(path: Path) -> np.ndarray:
+    raw = read_bytes(path, 'LIDAR_TOP point cloud')
+    if len(raw) % LIDAR_DTYPE.itemsize:
+        raise BagError(f'{str(path)!r}: size {len(raw)} is not a multiple of 5 float32 '
+                       '(x y z intensity ring)')
+    return np.frombuffer(raw, dtype=LIDAR_DTYPE)
+
+
+# -- ego motion and the driving command -----------------------------------------------------------
 
 def load_can_pose(dataroot, scene_name: str) -> tuple:
     """Read ``can_bus/<scene>_pose.json`` if the scene has CAN bus data.
@@ -369,7 +247,7 @@ def finite_difference_motion(frames: list) -> tuple:
     """
     t_s = np.array([f.t_us for f in frames], dtype=np.float64) / 1e6
     pos = np.stack([f.translation for f in frames])
-    yaw = np.unwrap(np.array([np.arctan2(f.rotation[1, 0], f.rotation[0, 0]) for f in frames]))
+    yaw = np.unwrap(np.array([matrix_yaw(f.rotation) for f in frames]))
     vel = _central_difference(pos, t_s)
     acc = _central_difference(vel, t_s)
     yaw_rate = _central_difference(yaw, t_s)
@@ -381,15 +259,56 @@ def finite_difference_motion(frames: list) -> tuple:
     return lin, ang, lin_acc
 
 
+def _nearest_can(can: Optional[list], can_times: Optional[np.ndarray], t_us: int) -> tuple:
+    """Return (the CAN pose message nearest to ``t_us`` if within 0.1 s else None, its offset)."""
+    if can is None:
+        return None, None
+    j = int(np.clip(np.searchsorted(can_times, t_us), 0, len(can) - 1))
+    if j > 0 and abs(can_times[j - 1] - t_us) <= abs(can_times[j] - t_us):
+        j -= 1
+    offset = int(can_times[j] - t_us)
+    return (can[j] if abs(offset) <= CAN_MAX_OFFSET_US else None), offset
+
+
+def _ego_motion(dataroot, scene_name: str, frames: list) -> tuple:
+    """Ego motion per key frame: the nearest CAN pose message, else finite differences.
+
+    Returns:
+        ([_Motion] per key frame, the scene's source 'can_bus' / 'finite_difference' /
+        'mixed', a sentence saying where the motion came from).
+    """
+    can, can_why = load_can_pose(dataroot, scene_name)
+    fd_lin, fd_ang, fd_acc = finite_difference_motion(frames)
+    can_times = np.array([m['utime'] for m in can], dtype=np.int64) if can else None
+    motion = []
+    for f in frames:
+        msg, offset = _nearest_can(can, can_times, f.t_us)
+        if msg is not None:
+            motion.append(_Motion('can_bus', offset, np.asarray(msg['vel'], float),
+                                  np.asarray(msg['rotation_rate'], float),
+                                  np.asarray(msg['accel'], float)))
+        else:
+            motion.append(_Motion('finite_difference', offset, fd_lin[f.index],
+                                  fd_ang[f.index], fd_acc[f.index]))
+    sources = {m.source for m in motion}
+    if sources == {'can_bus'}:
+        return motion, 'can_bus', f'CAN bus pose messages ({can_why}, nearest in time)'
+    if sources == {'finite_difference'}:
+        reason = can_why if can is None else (
+            f'no CAN pose message within {CAN_MAX_OFFSET_US / 1e6:.1f} s of any key frame')
+        return (motion, 'finite_difference',
+                f'finite differences of the key-frame ego poses ({reason})')
+    n_can = sum(m.source == 'can_bus' for m in motion)
+    return motion, 'mixed', (f'CAN bus pose for {n_can}/{len(frames)} key frames, finite '
+                             f'differences where no CAN message lies within '
+                             f'{CAN_MAX_OFFSET_US / 1e6:.1f} s')
+
+
 def _future(frames: list, k: int) -> list:
     """Future key frames of frame ``k`` (up to FUTURE_STEPS), each as (t_us, xyz, q_wxyz)."""
     cur = frames[k]
-    out = []
-    for fut in frames[k + 1:k + 1 + FUTURE_STEPS]:
-        xyz = cur.rotation.T @ (fut.translation - cur.translation)
-        quat = matrix_to_quat(cur.rotation.T @ fut.rotation)
-        out.append((fut.t_us, xyz, quat))
-    return out
+    return [future_pose(fut.t_us, fut.translation, fut.rotation, cur.translation, cur.rotation)
+            for fut in frames[k + 1:k + 1 + FUTURE_STEPS]]
 
 
 def vad_command(frames: list, k: int, lidar_t: np.ndarray, lidar_r: np.ndarray) -> tuple:
@@ -420,71 +339,178 @@ def vad_command(frames: list, k: int, lidar_t: np.ndarray, lidar_r: np.ndarray) 
     return cmd, [lateral, float(in_lidar[1])]
 
 
-def _static_calibration(tables: NuScenesTables, frames: list, sweeps: list) -> dict:
-    """Channel -> (translation, rotation, calibrated_sensor) of the scene, checked constant.
+def _frame_command(frames: list, k: int, lidar_calib: Optional[tuple]) -> tuple:
+    """Return (command, lateral offset [x, y] or None, source) of key frame ``k``.
 
-    Raises:
-        BagError: if a channel's calibration changes within the scene.
+    The VAD rule needs LIDAR_TOP in this key frame and in every future one it looks at.
     """
-    calib: dict = {}
-    records = [(ch, sd) for f in frames for ch, sd in f.cameras.items()]
-    records += [(LIDAR_CHANNEL, f.lidar) for f in frames if f.lidar is not None]
-    records += sweeps
-    for channel, sd in records:
-        t, r, cs = tables.calibration(sd)
-        if channel not in calib:
-            calib[channel] = (t, r, cs)
-            continue
-        t0, r0, cs0 = calib[channel]
-        if cs['token'] != cs0['token'] and not (np.allclose(t, t0, atol=1e-6)
-                                                and np.allclose(r, r0, atol=1e-6)):
-            raise BagError(f'{tables.file("calibrated_sensor")}: the calibration of {channel} '
-                           f'changes within the scene ({cs0["token"]!r} vs {cs["token"]!r}, '
-                           f'sample_data {sd["token"]!r} field {"calibrated_sensor_token"!r})')
-    return calib
+    window = frames[k + 1:k + 1 + FUTURE_STEPS]
+    if lidar_calib is None or frames[k].lidar is None or any(g.lidar is None for g in window):
+        return COMMAND_UNKNOWN, None, f'unavailable (no {LIDAR_CHANNEL} key frames)'
+    cmd, offset_m = vad_command(frames, k, lidar_calib[0], lidar_calib[1])
+    return cmd, offset_m, 'gt_future_vad_rule' if offset_m else 'unavailable (no future key frame)'
 
 
-def _intrinsics(tables: NuScenesTables, cs: dict, channel: str) -> np.ndarray:
-    k = np.asarray(tables.field('calibrated_sensor', cs, 'camera_intrinsic'), dtype=np.float64)
-    if k.shape != (3, 3):
-        raise BagError(f'{tables.file("calibrated_sensor")}: calibrated_sensor '
-                       f'{cs["token"]!r} ({channel}) field {"camera_intrinsic"!r} is not 3x3: '
-                       f'{k.tolist()!r}')
-    return k
-
-
-def _read_bytes(path: Path, what: str) -> bytes:
-    try:
-        return path.read_bytes()
-    except OSError as err:
-        raise BagError(f'{str(path)!r}: cannot read {what}: {err.strerror}') from err
-
-
-def _read_lidar(path: Path) -> np.ndarray:
-    raw = _read_bytes(path, 'LIDAR_TOP point cloud')
-    if len(raw) % LIDAR_DTYPE.itemsize:
-        raise BagError(f'{str(path)!r}: size {len(raw)} is not a multiple of 5 float32 '
-                       '(x y z intensity ring)')
-    return np.frombuffer(raw, dtype=LIDAR_DTYPE)
-
+# -- ground-truth boxes ---------------------------------------------------------------------------
 
 def _colour(category: str) -> tuple:
     r, g, b = _CATEGORY_COLOURS.get(category.split('.')[0], (0.8, 0.8, 0.8))
     return (r, g, b, 0.5)
 
 
-class _Plan:
-    """Time-ordered list of (t_ns, rank, seq, topic, build) with lazy message builders."""
+def _boxes(tables: NuScenesTables, sample: dict, instance_ids: dict) -> list:
+    """Return the annotations of a sample, by token, as box tuples for :func:`_box_markers`.
 
-    def __init__(self):
-        self.events: list = []
+    Args:
+        tables: the loaded tables.
+        sample: the sample record.
+        instance_ids: instance token -> marker id, extended with new instances (ids stay stable
+            over the scene).
 
-    def add(self, t_ns: int, topic: str, build: Callable, rank: Optional[int] = None) -> None:
-        rank = _RANK.get(topic, 8) if rank is None else rank
-        self.events.append((int(t_ns), rank, len(self.events), topic, build))
+    Returns:
+        [(category, marker id, centre [3] in map, q_wxyz [4], scale (l, w, h), instance)].
+    """
+    boxes = []
+    for ann in sorted(tables.annotations_of(sample['token']), key=lambda a: a['token']):
+        inst = tables.ref('sample_annotation', ann, 'instance_token', 'instance')
+        cat = tables.ref('instance', inst, 'category_token', 'category')
+        name = tables.field('category', cat, 'name')
+        size = np.asarray(tables.field('sample_annotation', ann, 'size'), dtype=float)
+        trans, _ = tables.rigid('sample_annotation', ann)
+        if size.shape != (3,):
+            raise BagError(f'{tables.file("sample_annotation")}: sample_annotation '
+                           f'{ann["token"]!r} field {"size"!r} is not [w, l, h]: '
+                           f'{size.tolist()!r}')
+        marker_id = instance_ids.setdefault(inst['token'], len(instance_ids))
+        boxes.append((name, marker_id, trans, list(ann['rotation']),
+                      (size[1], size[0], size[2]), inst['token']))
+    return boxes
 
-    def ordered(self) -> list:
-        return sorted(self.events, key=lambda e: e[:3])
+
+def _box_markers(t_ns: int, boxes: list):
+    """Return the MarkerArray of a key frame's boxes: DELETEALL (clears the last), then CUBEs."""
+    return make_marker_array([make_delete_all_marker(t_ns, MAP_FRAME)] + [
+        make_marker(t_ns, MAP_FRAME, ns=name, marker_id=mid, translation=trans, q_wxyz=rot,
+                    scale=scale, rgba=_colour(name), text=inst)
+        for name, mid, trans, rot, scale, inst in boxes])
+
+
+# -- the plan -------------------------------------------------------------------------------------
+
+class _EgoPoses:
+    """map -> base_link at the stamp of every written sample_data (the first one of a stamp)."""
+
+    def __init__(self, tables: NuScenesTables):
+        self.tables = tables
+        self.at_us: dict = {}  # t_us -> (translation [3], rotation [3, 3])
+
+    def add(self, sd: dict) -> None:
+        """Record the ego pose of a sample_data, unless its stamp has one already."""
+        t_us = int(self.tables.field('sample_data', sd, 'timestamp'))
+        if t_us not in self.at_us:
+            self.at_us[t_us] = self.tables.ego_pose(sd)
+
+
+def _plan_cameras(plan: Plan, tables: NuScenesTables, frames: list, sweeps: list,
+                  calib: dict, ego_poses: _EgoPoses) -> int:
+    """Plan CameraInfo + CompressedImage of every key-frame camera (then sweep) record.
+
+    Returns:
+        the number of images.
+    """
+    images = [(ch, sd) for f in frames for ch, sd in sorted(
+        f.cameras.items(), key=lambda item: NUSCENES_CAMERAS.index(item[0]))]
+    images += sweeps
+    for channel, sd in images:
+        path = tables.dataroot / tables.field('sample_data', sd, 'filename')
+        if not path.is_file():
+            raise BagError(f'{str(path)!r}: missing image of sample_data {sd["token"]!r} '
+                           f'({channel}, field {"filename"!r})')
+        t_ns = int(tables.field('sample_data', sd, 'timestamp')) * 1000
+        width = int(tables.field('sample_data', sd, 'width'))
+        height = int(tables.field('sample_data', sd, 'height'))
+        k = _intrinsics(tables, calib[channel][2], channel)
+        add_camera_image(plan, t_ns, channel, nuscenes_image_topic(channel), path, width,
+                         height, k)
+        ego_poses.add(sd)
+    return len(images)
+
+
+def _plan_lidar(plan: Plan, tables: NuScenesTables, frames: list,
+                ego_poses: _EgoPoses) -> None:
+    """Plan the LIDAR_TOP point cloud of every key frame (every key frame must have one)."""
+    frame_id = camera_frame_id(LIDAR_CHANNEL)
+    for f in frames:
+        if f.lidar is None:
+            raise BagError(f'{tables.file("sample_data")}: sample {f.sample["token"]!r} has '
+                           f'no {LIDAR_CHANNEL} key frame (needed with --lidar)')
+        path = tables.dataroot / tables.field('sample_data', f.lidar, 'filename')
+        if not path.is_file():
+            raise BagError(f'{str(path)!r}: missing point cloud of sample_data '
+                           f'{f.lidar["token"]!r} ({LIDAR_CHANNEL}, field {"filename"!r})')
+        t_ns = int(tables.field('sample_data', f.lidar, 'timestamp')) * 1000
+        plan.add(t_ns, LIDAR_POINTS,
+                 lambda t=t_ns, p=path: make_point_cloud(t, frame_id, _read_lidar(p)))
+        ego_poses.add(f.lidar)
+
+
+def _frame_info(tables: NuScenesTables, scene: dict, scene_name: str, frames: list,
+                f: _KeyFrame, motion: _Motion, command: tuple, futures: list,
+                annotations: int) -> dict:
+    """Return the /dataset/frame JSON record of key frame ``f``: tokens and sources used."""
+    cmd, offset_m, cmd_source = command
+    return {
+        'dataset': 'nuscenes', 'version': tables.version, 'scene_name': scene_name,
+        'scene_token': scene['token'], 'log_token': scene.get('log_token'),
+        'sample_token': f.sample['token'], 'frame_idx': f.index, 'is_key_frame': True,
+        'timestamp_us': f.t_us, 'cameras': list(NUSCENES_CAMERAS),
+        'camera_sample_data': {ch: f.cameras[ch]['token'] for ch in NUSCENES_CAMERAS},
+        'camera_timestamps_us': {ch: int(f.cameras[ch]['timestamp']) for ch in NUSCENES_CAMERAS},
+        'lidar_sample_data': f.lidar['token'] if f.lidar is not None else None,
+        'ego_pose_sample_data': f.ref['token'],
+        'ego_motion_source': motion.source,
+        'can_time_offset_us': motion.can_offset_us if motion.source == 'can_bus' else None,
+        'command': cmd, 'command_name': COMMANDS[cmd], 'command_source': cmd_source,
+        'command_is_gt_derived': cmd_source == 'gt_future_vad_rule',
+        'command_lateral_offset_m': offset_m[0] if offset_m else None,
+        'future_steps': FUTURE_STEPS, 'valid_future_steps': len(futures),
+        'future_sample_tokens': [g.sample['token']
+                                 for g in frames[f.index + 1:f.index + 1 + FUTURE_STEPS]],
+        'annotations': annotations,
+    }
+
+
+def _plan_key_frames(plan: Plan, tables: NuScenesTables, scene: dict, scene_name: str,
+                     frames: list, calib: dict, motion: list) -> list:
+    """Plan the per-key-frame messages (ego state, command, future, boxes, frame JSON).
+
+    Returns:
+        the frame JSON records.
+    """
+    lidar_calib = calib.get(LIDAR_CHANNEL)
+    instance_ids: dict = {}
+    infos = []
+    for f in frames:
+        t_ns = f.t_us * 1000
+        futures = _future(frames, f.index)
+        command = _frame_command(frames, f.index, lidar_calib)
+        boxes = _boxes(tables, f.sample, instance_ids)
+        info = _frame_info(tables, scene, scene_name, frames, f, motion[f.index], command,
+                           futures, len(boxes))
+        infos.append(info)
+        m = motion[f.index]
+        add_ego_frame(plan, t_ns, info=info, translation=f.translation,
+                      q_wxyz=matrix_to_quat(f.rotation), linear=m.linear, angular=m.angular,
+                      accel=m.accel, command=command[0], future=futures)
+        plan.add(t_ns, GT_BOXES, lambda t=t_ns, b=boxes: _box_markers(t, b))
+    return infos
+
+
+def _static_transforms(calib: dict) -> list:
+    """Return the /tf_static transforms: base_link -> every camera and LIDAR_TOP of the scene."""
+    return [(BASE_FRAME, camera_frame_id(channel), calib[channel][0],
+             matrix_to_quat(calib[channel][1]))
+            for channel in (*NUSCENES_CAMERAS, LIDAR_CHANNEL) if channel in calib]
 
 
 def plan_scene(tables: NuScenesTables, scene_name: str, *, sweeps: bool = False,
@@ -502,180 +528,29 @@ def plan_scene(tables: NuScenesTables, scene_name: str, *, sweeps: bool = False,
     """
     scene = tables.scene(scene_name)
     frames, sweep_list = _key_frames(tables, scene)
-    calib = _static_calibration(tables, frames, sweep_list if sweeps else [])
-    root = tables.dataroot
-    plan = _Plan()
-    tf_poses: dict = {}  # t_us -> (translation, rotation)
-
-    def add_tf(sd: dict) -> None:
-        t_us = int(tables.field('sample_data', sd, 'timestamp'))
-        if t_us not in tf_poses:
-            tf_poses[t_us] = tables.ego_pose(sd)
-
-    # -- images and camera infos -----------------------------------------------------------
-    images = [(ch, sd) for f in frames for ch, sd in sorted(
-        f.cameras.items(), key=lambda item: NUSCENES_CAMERAS.index(item[0]))]
-    if sweeps:
-        images += sweep_list
-    for channel, sd in images:
-        path = root / tables.field('sample_data', sd, 'filename')
-        if not path.is_file():
-            raise BagError(f'{str(path)!r}: missing image of sample_data {sd["token"]!r} '
-                           f'({channel}, field {"filename"!r})')
-        t_ns = int(tables.field('sample_data', sd, 'timestamp')) * 1000
-        width = int(tables.field('sample_data', sd, 'width'))
-        height = int(tables.field('sample_data', sd, 'height'))
-        k = _intrinsics(tables, calib[channel][2], channel)
-        frame_id = camera_frame_id(channel)
-        plan.add(t_ns, camera_info_topic(channel),
-                 lambda t=t_ns, f=frame_id, w=width, h=height, k=k:
-                 make_camera_info(t, f, w, h, k), rank=10)
-        plan.add(t_ns, nuscenes_image_topic(channel),
-                 lambda t=t_ns, f=frame_id, p=path:
-                 make_compressed_image(t, f, _read_bytes(p, 'image'), 'jpeg'), rank=11)
-        add_tf(sd)
-
-    # -- lidar -------------------------------------------------------------------------------
+    sweep_list = sweep_list if sweeps else []
+    calib = _static_calibration(tables, frames, sweep_list)
+    plan = Plan()
+    ego_poses = _EgoPoses(tables)
+    images = _plan_cameras(plan, tables, frames, sweep_list, calib, ego_poses)
     if lidar:
-        for f in frames:
-            if f.lidar is None:
-                raise BagError(f'{tables.file("sample_data")}: sample {f.sample["token"]!r} has '
-                               f'no {LIDAR_CHANNEL} key frame (needed with --lidar)')
-            path = root / tables.field('sample_data', f.lidar, 'filename')
-            if not path.is_file():
-                raise BagError(f'{str(path)!r}: missing point cloud of sample_data '
-                               f'{f.lidar["token"]!r} ({LIDAR_CHANNEL}, field {"filename"!r})')
-            t_ns = int(tables.field('sample_data', f.lidar, 'timestamp')) * 1000
-            frame_id = camera_frame_id(LIDAR_CHANNEL)
-            plan.add(t_ns, LIDAR_POINTS,
-                     lambda t=t_ns, fid=frame_id, p=path: make_point_cloud(t, fid, _read_lidar(p)))
-            add_tf(f.lidar)
+        _plan_lidar(plan, tables, frames, ego_poses)
     for f in frames:
-        add_tf(f.ref)
-
-    # -- ego motion --------------------------------------------------------------------------
-    can, can_why = load_can_pose(root, scene_name)
-    fd_lin, fd_ang, fd_acc = finite_difference_motion(frames)
-    can_times = np.array([m['utime'] for m in can], dtype=np.int64) if can else None
-    motion = []
-    for f in frames:
-        source, offset = 'finite_difference', None
-        if can is not None:
-            j = int(np.clip(np.searchsorted(can_times, f.t_us), 0, len(can) - 1))
-            if j > 0 and abs(can_times[j - 1] - f.t_us) <= abs(can_times[j] - f.t_us):
-                j -= 1
-            offset = int(can_times[j] - f.t_us)
-            if abs(offset) <= CAN_MAX_OFFSET_US:
-                msg = can[j]
-                motion.append(('can_bus', offset, np.asarray(msg['vel'], float),
-                               np.asarray(msg['rotation_rate'], float),
-                               np.asarray(msg['accel'], float)))
-                continue
-        motion.append((source, offset, fd_lin[f.index], fd_ang[f.index], fd_acc[f.index]))
-    sources = {m[0] for m in motion}
-    if sources == {'can_bus'}:
-        ego_source = 'can_bus'
-        detail = f'CAN bus pose messages ({can_why}, nearest in time)'
-    elif sources == {'finite_difference'}:
-        ego_source = 'finite_difference'
-        reason = can_why if can is None else (
-            f'no CAN pose message within {CAN_MAX_OFFSET_US / 1e6:.1f} s of any key frame')
-        detail = f'finite differences of the key-frame ego poses ({reason})'
-    else:
-        ego_source = 'mixed'
-        n_can = sum(m[0] == 'can_bus' for m in motion)
-        detail = (f'CAN bus pose for {n_can}/{len(frames)} key frames, finite differences '
-                  f'where no CAN message lies within {CAN_MAX_OFFSET_US / 1e6:.1f} s')
-
-    # -- per key frame -------------------------------------------------------------------------
-    lidar_calib = calib.get(LIDAR_CHANNEL)
-    if lidar_calib is None:
-        # LIDAR_TOP only in some samples is handled below; a missing channel means unknown.
-        command_source = f'unavailable (no {LIDAR_CHANNEL} key frames)'
-    else:
-        command_source = 'gt_future_vad_rule'
-    instance_ids: dict = {}
-    frame_infos = []
-    for f in frames:
-        t_ns = f.t_us * 1000
-        futures = _future(frames, f.index)
-        if lidar_calib is not None and f.lidar is not None and all(
-                g.lidar is not None for g in frames[f.index + 1:f.index + 1 + FUTURE_STEPS]):
-            cmd, offset_m = vad_command(frames, f.index, lidar_calib[0], lidar_calib[1])
-            cmd_source = command_source if offset_m else 'unavailable (no future key frame)'
-        else:
-            cmd, offset_m = COMMAND_UNKNOWN, None
-            cmd_source = f'unavailable (no {LIDAR_CHANNEL} key frames)'
-        src, can_offset, lin, ang, acc = motion[f.index]
-        anns = sorted(tables.annotations_of(f.sample['token']), key=lambda a: a['token'])
-        markers_src = []
-        for ann in anns:
-            inst = tables.ref('sample_annotation', ann, 'instance_token', 'instance')
-            cat = tables.ref('instance', inst, 'category_token', 'category')
-            name = tables.field('category', cat, 'name')
-            size = np.asarray(tables.field('sample_annotation', ann, 'size'), dtype=float)
-            trans, _ = tables.rigid('sample_annotation', ann)
-            if size.shape != (3,):
-                raise BagError(f'{tables.file("sample_annotation")}: sample_annotation '
-                               f'{ann["token"]!r} field {"size"!r} is not [w, l, h]: '
-                               f'{size.tolist()!r}')
-            marker_id = instance_ids.setdefault(inst['token'], len(instance_ids))
-            markers_src.append((name, marker_id, trans, list(ann['rotation']),
-                                (size[1], size[0], size[2]), inst['token']))
-        info = {
-            'dataset': 'nuscenes', 'version': tables.version, 'scene_name': scene_name,
-            'scene_token': scene['token'], 'log_token': scene.get('log_token'),
-            'sample_token': f.sample['token'], 'frame_idx': f.index, 'is_key_frame': True,
-            'timestamp_us': f.t_us, 'cameras': list(NUSCENES_CAMERAS),
-            'camera_sample_data': {ch: f.cameras[ch]['token'] for ch in NUSCENES_CAMERAS},
-            'camera_timestamps_us': {ch: int(f.cameras[ch]['timestamp'])
-                                     for ch in NUSCENES_CAMERAS},
-            'lidar_sample_data': f.lidar['token'] if f.lidar is not None else None,
-            'ego_pose_sample_data': f.ref['token'],
-            'ego_motion_source': src, 'can_time_offset_us': can_offset if src == 'can_bus'
-            else None,
-            'command': cmd, 'command_name': COMMAND_NAMES[cmd], 'command_source': cmd_source,
-            'command_is_gt_derived': cmd_source == 'gt_future_vad_rule',
-            'command_lateral_offset_m': offset_m[0] if offset_m else None,
-            'future_steps': FUTURE_STEPS, 'valid_future_steps': len(futures),
-            'future_sample_tokens': [g.sample['token']
-                                     for g in frames[f.index + 1:f.index + 1 + FUTURE_STEPS]],
-            'annotations': len(anns),
-        }
-        frame_infos.append(info)
-        text = json.dumps(plain(info), sort_keys=True)
-        plan.add(t_ns, DATASET_FRAME, lambda s=text: make_string(s))
-        plan.add(t_ns, EGO_ODOM, lambda t=t_ns, f=f, lin=lin, ang=ang: make_odometry(
-            t, MAP_FRAME, BASE_FRAME, f.translation, matrix_to_quat(f.rotation), lin, ang))
-        plan.add(t_ns, EGO_ACCEL, lambda t=t_ns, acc=acc: make_accel(t, BASE_FRAME, acc))
-        plan.add(t_ns, EGO_COMMAND, lambda c=cmd: make_uint8(c))
-        plan.add(t_ns, GT_EGO_FUTURE, lambda t=t_ns, fut=futures: make_path(
-            t, BASE_FRAME, [(tu * 1000, xyz, q) for tu, xyz, q in fut]))
-        plan.add(t_ns, GT_BOXES, lambda t=t_ns, src=markers_src: make_marker_array(
-            [make_delete_all_marker(t, MAP_FRAME)] + [
-                make_marker(t, MAP_FRAME, ns=name, marker_id=mid, translation=trans,
-                            q_wxyz=rot, scale=scale, rgba=_colour(name), text=inst)
-                for name, mid, trans, rot, scale, inst in src]))
-
-    # -- transforms ----------------------------------------------------------------------------
-    for t_us, (trans, rot) in tf_poses.items():
-        t_ns = t_us * 1000
-        plan.add(t_ns, TF, lambda t=t_ns, tr=trans, r=rot: make_tf_message([make_transform(
-            t, MAP_FRAME, BASE_FRAME, tr, matrix_to_quat(r))]))
-    t0 = min(e[0] for e in plan.events)
-    statics = []
-    for channel in (*NUSCENES_CAMERAS, LIDAR_CHANNEL):
-        if channel in calib:
-            trans, rot, _ = calib[channel]
-            statics.append((camera_frame_id(channel), trans, matrix_to_quat(rot)))
-    plan.add(t0, TF_STATIC, lambda: make_tf_message(
-        [make_transform(t0, BASE_FRAME, child, tr, q) for child, tr, q in statics]))
-
+        ego_poses.add(f.ref)
+    motion, ego_source, ego_detail = _ego_motion(tables.dataroot, scene_name, frames)
+    frame_infos = _plan_key_frames(plan, tables, scene, scene_name, frames, calib, motion)
+    for t_us, (trans, rot) in ego_poses.at_us.items():
+        add_ego_transform(plan, t_us * 1000, trans, matrix_to_quat(rot))
+    add_static_transforms(plan, _static_transforms(calib))
+    command_source = ('gt_future_vad_rule' if LIDAR_CHANNEL in calib
+                      else f'unavailable (no {LIDAR_CHANNEL} key frames)')
     report = SceneReport(scene_name=scene_name, path=Path(), key_frames=len(frames),
-                         images=len(images), ego_motion_source=ego_source,
-                         ego_motion_detail=detail, command_source=command_source)
+                         images=images, ego_motion_source=ego_source,
+                         ego_motion_detail=ego_detail, command_source=command_source)
     return plan.ordered(), report, frame_infos
 
+
+# -- converting -----------------------------------------------------------------------------------
 
 def convert_scene(tables: NuScenesTables, scene_name: str, out, *, storage: str = 'mcap',
                   compress: str = 'none', sweeps: bool = False, lidar: bool = False,
@@ -702,12 +577,9 @@ def convert_scene(tables: NuScenesTables, scene_name: str, out, *, storage: str 
     """
     events, report, _ = plan_scene(tables, scene_name, sweeps=sweeps, lidar=lidar)
     path = Path(out) / scene_name
-    with BagWriter(path, storage=storage, compress=compress, overwrite=overwrite) as bag:
-        for t_ns, _, _, topic, build in tqdm(events, desc=scene_name, unit='msg',
-                                             disable=not progress, leave=False):
-            bag.write(topic, build(), t_ns)
+    report.messages = write_plan(events, path, storage=storage, compress=compress,
+                                 overwrite=overwrite, progress=progress)
     report.path = path
-    report.messages = dict(bag.counts)
     return report
 
 
@@ -737,15 +609,13 @@ def convert(dataroot, version: str, out, *, scenes=None, storage: str = 'mcap',
     names = list(scenes) if scenes else [r['name'] for r in tables.rows['scene']]
     for name in names:
         tables.scene(name)  # fail early on an unknown name
-    reports = []
-    for name in tqdm(names, desc='scenes', unit='scene', disable=not progress or len(names) < 2):
-        report = convert_scene(tables, name, out, storage=storage, compress=compress,
-                               sweeps=sweeps, lidar=lidar, overwrite=overwrite,
-                               progress=progress)
-        reports.append(report)
-        if on_scene is not None:
-            on_scene(report)
-    return reports
+
+    def convert_one(name: str) -> SceneReport:
+        return convert_scene(tables, name, out, storage=storage, compress=compress,
+                             sweeps=sweeps, lidar=lidar, overwrite=overwrite,
+                             progress=progress)
+
+    return convert_many(names, convert_one, unit='scene', progress=progress, on_done=on_scene)
 
 
 def build_parser() -> argparse.ArgumentParser:

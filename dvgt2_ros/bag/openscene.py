@@ -24,34 +24,34 @@ Output topics (log time = header stamp = frame timestamp):
   ``/ego/accel`` (ego_dynamic_state[2:4]), ``/ego/command`` (argmax of driving_command,
   NAVSIM order = the COMMAND_* constants), ``/ground_truth/ego_future`` (next 8 frames = 4 s
   in the current base_link, fewer at the log end or before a gap), ``/dataset/frame`` JSON.
+
+:func:`plan_log` plans these frame by frame (cameras, ego messages, then /tf_static) on the
+shared plan of :mod:`dvgt2_ros.bag.convert`; every problem raises :class:`BagError` naming the
+pkl, frame and key.
 """
 
 from __future__ import annotations
 
 import argparse
 from dataclasses import dataclass, field
-import json
 from pathlib import Path
 import pickle
 import sys
 from typing import Callable, Optional
 
-from dvgt2_ros.bag.builders import make_accel, make_camera_info, make_compressed_image
-from dvgt2_ros.bag.builders import make_odometry, make_path, make_string, make_tf_message
-from dvgt2_ros.bag.builders import make_transform, make_uint8
+from dvgt2_ros.bag.convert import add_camera_image, add_ego_frame, add_ego_transform
+from dvgt2_ros.bag.convert import add_static_transforms, convert_many, future_pose, Plan
+from dvgt2_ros.bag.convert import write_plan
 from dvgt2_ros.bag.errors import BagError
-from dvgt2_ros.bag.topics import BASE_FRAME, camera_frame_id, camera_info_topic
-from dvgt2_ros.bag.topics import COMMAND_LEFT, COMMAND_RIGHT, COMMAND_STRAIGHT, COMMAND_UNKNOWN
-from dvgt2_ros.bag.topics import DATASET_FRAME, EGO_ACCEL, EGO_COMMAND, EGO_ODOM
-from dvgt2_ros.bag.topics import GT_EGO_FUTURE, MAP_FRAME, OPENSCENE_CAMERAS
-from dvgt2_ros.bag.topics import openscene_image_topic, TF, TF_STATIC
-from dvgt2_ros.bag.writer import add_output_arguments, BagWriter
+from dvgt2_ros.bag.topics import BASE_FRAME, camera_frame_id, COMMAND_UNKNOWN
+from dvgt2_ros.bag.topics import OPENSCENE_CAMERAS, openscene_image_topic
+from dvgt2_ros.bag.writer import add_output_arguments
 from dvgt2_ros.cli import run_main
+from dvgt2_ros.errors import GeometryError
 from dvgt2_ros.geometry import matrix_to_quat, quat_to_matrix
-from dvgt2_ros.json_io import plain
+from dvgt2_ros.model.ego_status import COMMANDS
 import numpy as np
 from PIL import Image, UnidentifiedImageError
-from tqdm import tqdm
 
 LIDAR_FRAME = 'lidar'
 FUTURE_STEPS = 8                 # NAVSIM: 8 poses at 0.5 s = 4 s
@@ -63,10 +63,6 @@ FRAME_KEYS = ('token', 'timestamp', 'log_name', 'scene_token', 'frame_idx',
               'driving_command', 'lidar2ego_translation', 'lidar2ego_rotation', 'cams')
 CAMERA_KEYS = ('data_path', 'sensor2lidar_rotation', 'sensor2lidar_translation',
                'cam_intrinsic', 'distortion')
-COMMAND_NAMES = {COMMAND_LEFT: 'left', COMMAND_STRAIGHT: 'straight', COMMAND_RIGHT: 'right',
-                 COMMAND_UNKNOWN: 'unknown'}
-_RANK = {TF_STATIC: 0, TF: 1, DATASET_FRAME: 2, EGO_ODOM: 3, EGO_ACCEL: 4, EGO_COMMAND: 5,
-         GT_EGO_FUTURE: 6}
 
 
 class _Log:
@@ -144,7 +140,7 @@ class _Log:
     def _rot(self, i: int, key: str) -> np.ndarray:
         try:
             return quat_to_matrix(self.array(i, key, (4,)))
-        except BagError as err:
+        except GeometryError as err:
             raise BagError(f'{self.where(i)} key {key!r}: {err}') from None
 
     def lidar2ego(self, i: int) -> tuple:
@@ -156,7 +152,7 @@ class _Log:
         rot = self.array(i, 'sensor2lidar_rotation', (3, 3), cam)
         try:
             matrix_to_quat(rot)
-        except BagError as err:
+        except GeometryError as err:
             raise BagError(f'{self.where(i)} cams[{cam!r}][{"sensor2lidar_rotation"!r}]: '
                            f'{err}') from None
         return self.array(i, 'sensor2lidar_translation', (3,), cam), rot
@@ -211,13 +207,6 @@ def jpeg_size(path: Path) -> tuple:
         raise BagError(f'{str(path)!r}: cannot read the JPEG header: {err}') from err
 
 
-def _read_bytes(path: Path) -> bytes:
-    try:
-        return path.read_bytes()
-    except OSError as err:
-        raise BagError(f'{str(path)!r}: cannot read image: {err.strerror}') from err
-
-
 def _future(log: _Log, i: int, poses: list) -> list:
     """Next up to 8 frames of frame ``i`` in its base_link, stopping at a gap in the log."""
     t0, r0 = poses[i]
@@ -229,7 +218,7 @@ def _future(log: _Log, i: int, poses: list) -> list:
         if abs(log.times_us[j] - log.times_us[i] - step * FRAME_INTERVAL_US) > FRAME_TOLERANCE_US:
             break
         tj, rj = poses[j]
-        out.append((log.times_us[j], r0.T @ (tj - t0), matrix_to_quat(r0.T @ rj)))
+        out.append(future_pose(log.times_us[j], tj, rj, t0, r0))
     return out
 
 
@@ -244,14 +233,79 @@ class LogReport:
     messages: dict = field(default_factory=dict)
 
 
+def _plan_cameras(plan: Plan, log: _Log, i: int, blobs: Path) -> int:
+    """Plan CameraInfo + CompressedImage of the 8 cameras of frame ``i`` (JPEG headers read now).
+
+    Returns:
+        the number of images.
+    """
+    t_ns = log.times_us[i] * 1000
+    for cam in OPENSCENE_CAMERAS:
+        path = blobs / str(log.frames[i]['cams'][cam]['data_path'])
+        width, height = jpeg_size(path)
+        k = log.array(i, 'cam_intrinsic', (3, 3), cam)
+        d = log.array(i, 'distortion', (5,), cam)
+        add_camera_image(plan, t_ns, cam, openscene_image_topic(cam), path, width, height, k, d)
+    return len(OPENSCENE_CAMERAS)
+
+
+def _frame_info(log: _Log, split: str, i: int, cmd: int, futures: list) -> dict:
+    """Return the /dataset/frame JSON record of frame ``i``: tokens, files, sources used."""
+    frame = log.frames[i]
+    return {
+        'dataset': 'openscene', 'split': split, 'log_name': str(frame['log_name']),
+        'log_token': frame.get('log_token'), 'scene_name': frame.get('scene_name'),
+        'scene_token': frame['scene_token'], 'token': frame['token'],
+        'frame_idx': frame['frame_idx'], 'index_in_log': i, 'is_key_frame': True,
+        'timestamp_us': log.times_us[i], 'map_location': frame.get('map_location'),
+        'cameras': list(OPENSCENE_CAMERAS),
+        'camera_files': {cam: str(frame['cams'][cam]['data_path']) for cam in OPENSCENE_CAMERAS},
+        'ego_motion_source': 'ego_dynamic_state', 'command': cmd,
+        'command_name': COMMANDS[cmd], 'command_source': 'driving_command',
+        'command_is_gt_derived': False, 'future_steps': FUTURE_STEPS,
+        'valid_future_steps': len(futures),
+        'future_tokens': [log.frames[i + s + 1]['token'] for s in range(len(futures))],
+    }
+
+
+def _plan_ego(plan: Plan, log: _Log, i: int, poses: list, split: str) -> dict:
+    """Plan frame ``i``'s /tf, ego state, command, ego future and frame JSON.
+
+    ego_dynamic_state holds no yaw rate, so the twist's angular part is zero.
+
+    Returns:
+        the frame JSON record.
+    """
+    t_ns = log.times_us[i] * 1000
+    trans, rot = poses[i]
+    quat = matrix_to_quat(rot)
+    dyn = log.array(i, 'ego_dynamic_state', (4,))
+    cmd = log.command(i)
+    futures = _future(log, i, poses)
+    info = _frame_info(log, split, i, cmd, futures)
+    add_ego_transform(plan, t_ns, trans, quat)
+    add_ego_frame(plan, t_ns, info=info, translation=trans, q_wxyz=quat,
+                  linear=(dyn[0], dyn[1], 0.0), angular=(0.0, 0.0, 0.0),
+                  accel=(dyn[2], dyn[3], 0.0), command=cmd, future=futures)
+    return info
+
+
+def _static_transforms(l2e: tuple, s2l: dict) -> list:
+    """Return the /tf_static transforms: base_link -> lidar, lidar -> every camera."""
+    statics = [(BASE_FRAME, LIDAR_FRAME, l2e[0], matrix_to_quat(l2e[1]))]
+    statics += [(LIDAR_FRAME, camera_frame_id(cam), s2l[cam][0], matrix_to_quat(s2l[cam][1]))
+                for cam in OPENSCENE_CAMERAS]
+    return statics
+
+
 def plan_log(data_root, split: str, log_name: str) -> tuple:
     """Build the time-ordered message plan of one log without writing anything.
 
     Every key, extrinsic and JPEG header is checked first.
 
     Returns:
-        (events [(t_ns, rank, seq, topic, build)], LogReport without path/messages,
-        frame JSON list).
+        (events sorted by time (:class:`~dvgt2_ros.bag.convert.Event`), LogReport without
+        path/messages, frame JSON list).
 
     Raises:
         BagError: naming the pkl, frame and key (or the image file) of any problem.
@@ -264,69 +318,15 @@ def plan_log(data_root, split: str, log_name: str) -> tuple:
     blobs = root / 'sensor_blobs' / split
     l2e, s2l = _check_static(log)
     poses = [log.pose(i) for i in range(len(log.frames))]
-    events: list = []
-
-    def add(t_ns: int, topic: str, build: Callable, rank: Optional[int] = None) -> None:
-        events.append((int(t_ns), _RANK.get(topic, 8) if rank is None else rank, len(events),
-                       topic, build))
-
+    plan = Plan()
     images = 0
     infos = []
-    for i, frame in enumerate(log.frames):
-        t_ns = log.times_us[i] * 1000
-        trans, rot = poses[i]
-        quat = matrix_to_quat(rot)
-        for cam in OPENSCENE_CAMERAS:
-            spec = frame['cams'][cam]
-            path = blobs / str(spec['data_path'])
-            width, height = jpeg_size(path)
-            k = log.array(i, 'cam_intrinsic', (3, 3), cam)
-            d = log.array(i, 'distortion', (5,), cam)
-            fid = camera_frame_id(cam)
-            add(t_ns, camera_info_topic(cam), lambda t=t_ns, f=fid, w=width, h=height, k=k, d=d:
-                make_camera_info(t, f, w, h, k, d), rank=10)
-            add(t_ns, openscene_image_topic(cam), lambda t=t_ns, f=fid, p=path:
-                make_compressed_image(t, f, _read_bytes(p), 'jpeg'), rank=11)
-            images += 1
-        dyn = log.array(i, 'ego_dynamic_state', (4,))
-        cmd = log.command(i)
-        futures = _future(log, i, poses)
-        info = {
-            'dataset': 'openscene', 'split': split, 'log_name': str(frame['log_name']),
-            'log_token': frame.get('log_token'), 'scene_name': frame.get('scene_name'),
-            'scene_token': frame['scene_token'], 'token': frame['token'],
-            'frame_idx': frame['frame_idx'], 'index_in_log': i, 'is_key_frame': True,
-            'timestamp_us': log.times_us[i], 'map_location': frame.get('map_location'),
-            'cameras': list(OPENSCENE_CAMERAS),
-            'camera_files': {cam: str(frame['cams'][cam]['data_path'])
-                             for cam in OPENSCENE_CAMERAS},
-            'ego_motion_source': 'ego_dynamic_state', 'command': cmd,
-            'command_name': COMMAND_NAMES[cmd], 'command_source': 'driving_command',
-            'command_is_gt_derived': False, 'future_steps': FUTURE_STEPS,
-            'valid_future_steps': len(futures),
-            'future_tokens': [log.frames[i + s + 1]['token'] for s in range(len(futures))],
-        }
-        infos.append(info)
-        text = json.dumps(plain(info), sort_keys=True)
-        add(t_ns, TF, lambda t=t_ns, tr=trans, q=quat: make_tf_message(
-            [make_transform(t, MAP_FRAME, BASE_FRAME, tr, q)]))
-        add(t_ns, DATASET_FRAME, lambda s=text: make_string(s))
-        add(t_ns, EGO_ODOM, lambda t=t_ns, tr=trans, q=quat, v=dyn: make_odometry(
-            t, MAP_FRAME, BASE_FRAME, tr, q, (v[0], v[1], 0.0), (0.0, 0.0, 0.0)))
-        add(t_ns, EGO_ACCEL, lambda t=t_ns, v=dyn: make_accel(t, BASE_FRAME, (v[2], v[3], 0.0)))
-        add(t_ns, EGO_COMMAND, lambda c=cmd: make_uint8(c))
-        add(t_ns, GT_EGO_FUTURE, lambda t=t_ns, fut=futures: make_path(
-            t, BASE_FRAME, [(tu * 1000, xyz, q) for tu, xyz, q in fut]))
-
-    t0 = log.times_us[0] * 1000
-    statics = [(BASE_FRAME, LIDAR_FRAME, l2e[0], matrix_to_quat(l2e[1]))]
-    statics += [(LIDAR_FRAME, camera_frame_id(cam), s2l[cam][0], matrix_to_quat(s2l[cam][1]))
-                for cam in OPENSCENE_CAMERAS]
-    add(t0, TF_STATIC, lambda: make_tf_message(
-        [make_transform(t0, parent, child, tr, q) for parent, child, tr, q in statics]))
-    events.sort(key=lambda e: e[:3])
+    for i in range(len(log.frames)):
+        images += _plan_cameras(plan, log, i, blobs)
+        infos.append(_plan_ego(plan, log, i, poses, split))
+    add_static_transforms(plan, _static_transforms(l2e, s2l))
     report = LogReport(log_name=log_name, path=Path(), frames=len(log.frames), images=images)
-    return events, report, infos
+    return plan.ordered(), report, infos
 
 
 def convert_log(data_root, split: str, log_name: str, out, *, storage: str = 'mcap',
@@ -353,12 +353,9 @@ def convert_log(data_root, split: str, log_name: str, out, *, storage: str = 'mc
     """
     events, report, _ = plan_log(data_root, split, log_name)
     path = Path(out) / log_name
-    with BagWriter(path, storage=storage, compress=compress, overwrite=overwrite) as bag:
-        for t_ns, _, _, topic, build in tqdm(events, desc=log_name, unit='msg',
-                                             disable=not progress, leave=False):
-            bag.write(topic, build(), t_ns)
+    report.messages = write_plan(events, path, storage=storage, compress=compress,
+                                 overwrite=overwrite, progress=progress)
     report.path = path
-    report.messages = dict(bag.counts)
     return report
 
 
@@ -397,14 +394,12 @@ def convert(data_root, split: str, out, *, logs=None, storage: str = 'mcap',
         list of :class:`LogReport`.
     """
     names = list(logs) if logs else list_logs(data_root, split)
-    reports = []
-    for name in tqdm(names, desc='logs', unit='log', disable=not progress or len(names) < 2):
-        report = convert_log(data_root, split, name, out, storage=storage, compress=compress,
-                             overwrite=overwrite, progress=progress)
-        reports.append(report)
-        if on_log is not None:
-            on_log(report)
-    return reports
+
+    def convert_one(name: str) -> LogReport:
+        return convert_log(data_root, split, name, out, storage=storage, compress=compress,
+                           overwrite=overwrite, progress=progress)
+
+    return convert_many(names, convert_one, unit='log', progress=progress, on_done=on_log)
 
 
 def build_parser() -> argparse.ArgumentParser:

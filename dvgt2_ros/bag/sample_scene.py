@@ -38,7 +38,8 @@ from typing import Optional
 from dvgt2_ros.bag.errors import BagError
 from dvgt2_ros.bag.topics import NUSCENES_CAMERAS
 from dvgt2_ros.cli import run_main
-from dvgt2_ros.geometry import matrix_to_quat, quat_to_matrix, yaw_to_quat
+from dvgt2_ros.geometry import matrix_to_quat, quat_to_matrix, RDF_TO_FLU, rotation_z
+from dvgt2_ros.geometry import yaw_to_quat
 import numpy as np
 from PIL import Image
 from tqdm import tqdm
@@ -57,6 +58,7 @@ GRAVITY = 9.81
 
 TABLES = ('attribute', 'calibrated_sensor', 'category', 'ego_pose', 'instance', 'log', 'map',
           'sample', 'sample_annotation', 'sample_data', 'scene', 'sensor', 'visibility')
+CHANNELS = (*NUSCENES_CAMERAS, 'LIDAR_TOP')
 
 
 @dataclass(frozen=True)
@@ -94,9 +96,6 @@ RIGS = {
 LIDAR_TRANSLATION = (0.943713, 0.0, 1.84023)
 LIDAR_YAW_DEG = -90.0                # LIDAR_TOP: x right, y forward, z up
 
-# Optical (x right, y down, z forward) -> FLU body axes, as columns.
-_OPTICAL_TO_FLU = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
-
 
 @dataclass(frozen=True)
 class SampleScene:
@@ -118,22 +117,13 @@ def _token(seed: int, *parts) -> str:
     return hashlib.md5('|'.join(str(p) for p in (seed, *parts)).encode()).hexdigest()
 
 
-def _rz(yaw: float) -> np.ndarray:
-    c, s = math.cos(yaw), math.sin(yaw)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
 def camera_rotation(yaw_deg: float) -> np.ndarray:
     """Rotation base_link <- optical frame of a level camera looking along ``yaw_deg``.
 
     Returns:
         [3, 3] matrix.
     """
-    return _rz(math.radians(yaw_deg)) @ _OPTICAL_TO_FLU
-
-
-def _rot_to_quat(rot: np.ndarray) -> list:
-    return [float(v) for v in matrix_to_quat(rot)]
+    return rotation_z(math.radians(yaw_deg)) @ RDF_TO_FLU
 
 
 class EgoMotion:
@@ -154,22 +144,30 @@ class EgoMotion:
         self.t = np.arange(t_min, t_max + 1e-3, 1e-3)
         yaw_rate = self.yaw_rate(self.t)
         speed = self.speed(self.t)
+        self.yaw = self._integral(yaw_rate) + self.YAW0
+        self.x = self._integral(speed * np.cos(self.yaw)) + self.ORIGIN[0]
+        self.y = self._integral(speed * np.sin(self.yaw)) + self.ORIGIN[1]
+
+    def _integral(self, rate: np.ndarray) -> np.ndarray:
+        """Integrate ``rate`` [N] on the grid from t = 0 both ways (trapezoid): 0 at t = 0.
+
+        Starting at t = 0 rather than at ``t_min`` makes pose(0) exactly ORIGIN.
+        """
         dt = 1e-3
-        # Integrate from t = 0 in both directions (trapezoid), so pose(0) is exactly ORIGIN.
         i0 = int(np.argmin(np.abs(self.t)))
-        yaw = np.zeros_like(self.t)
-        yaw[i0 + 1:] = np.cumsum(0.5 * (yaw_rate[i0 + 1:] + yaw_rate[i0:-1]) * dt)
-        yaw[:i0] = -np.cumsum((0.5 * (yaw_rate[1:i0 + 1] + yaw_rate[:i0]) * dt)[::-1])[::-1]
-        self.yaw = yaw + self.YAW0
-        vx, vy = speed * np.cos(self.yaw), speed * np.sin(self.yaw)
-        x = np.zeros_like(self.t)
-        y = np.zeros_like(self.t)
-        x[i0 + 1:] = np.cumsum(0.5 * (vx[i0 + 1:] + vx[i0:-1]) * dt)
-        y[i0 + 1:] = np.cumsum(0.5 * (vy[i0 + 1:] + vy[i0:-1]) * dt)
-        x[:i0] = -np.cumsum((0.5 * (vx[1:i0 + 1] + vx[:i0]) * dt)[::-1])[::-1]
-        y[:i0] = -np.cumsum((0.5 * (vy[1:i0 + 1] + vy[:i0]) * dt)[::-1])[::-1]
-        self.x = x + self.ORIGIN[0]
-        self.y = y + self.ORIGIN[1]
+        out = np.zeros_like(self.t)
+        out[i0 + 1:] = np.cumsum(0.5 * (rate[i0 + 1:] + rate[i0:-1]) * dt)
+        out[:i0] = -np.cumsum((0.5 * (rate[1:i0 + 1] + rate[:i0]) * dt)[::-1])[::-1]
+        return out
+
+    @classmethod
+    def road_axes(cls) -> tuple:
+        """Return (origin [2], along [2], across [2]) of the straight road, map frame, metres.
+
+        The road starts at ORIGIN along the initial heading YAW0; across points left.
+        """
+        along = np.array([math.cos(cls.YAW0), math.sin(cls.YAW0)])
+        return np.array(cls.ORIGIN), along, np.array([-along[1], along[0]])
 
     @classmethod
     def speed(cls, t):
@@ -202,9 +200,7 @@ class _Renderer:
         self.tile = (tile / 4.0).astype(np.float32)
         self.skyline = (0.02 + 0.12 * rng.random(360)).astype(np.float32)
         self.shade = (0.35 + 0.3 * rng.random(360)).astype(np.float32)
-        self.origin = np.array(EgoMotion.ORIGIN)
-        self.along = np.array([math.cos(EgoMotion.YAW0), math.sin(EgoMotion.YAW0)])
-        self.across = np.array([-self.along[1], self.along[0]])
+        self.origin, self.along, self.across = EgoMotion.road_axes()
 
     def prepare(self, k: np.ndarray, rot: np.ndarray, cam_t, width: int, height: int) -> dict:
         """Precompute what does not change while the camera moves with the ego.
@@ -283,9 +279,7 @@ class _Object:
 
 def _object_pose(obj: _Object, t: float, ego: EgoMotion):
     """World (x, y, z) centre and yaw of an object at ``t`` seconds."""
-    along = np.array([math.cos(EgoMotion.YAW0), math.sin(EgoMotion.YAW0)])
-    across = np.array([-along[1], along[0]])
-    origin = np.array(EgoMotion.ORIGIN)
+    origin, along, across = EgoMotion.road_axes()
     if obj.name == 'lead':
         x, y, yaw = ego.pose(t + 2.6)  # drives the ego's path ~14 m ahead
         xy = np.array([x, y])
@@ -326,8 +320,8 @@ def _lidar_points(rng, ego_pose, boxes, n_azimuth: int) -> tuple:
     pts = np.stack([rng_m * np.cos(el) * np.cos(az), rng_m * np.cos(el) * np.sin(az),
                     rng_m * np.sin(el)], axis=-1).reshape(-1, 3)
     ring = np.repeat(np.arange(32, dtype=np.float32), n_azimuth)
-    lidar_rot = _rz(math.radians(LIDAR_YAW_DEG))
-    ego_rot = _rz(yaw)
+    lidar_rot = rotation_z(math.radians(LIDAR_YAW_DEG))
+    ego_rot = rotation_z(yaw)
     counts = []
     extra = []
     for (bx, by, bz, byaw), size in boxes:
@@ -336,7 +330,7 @@ def _lidar_points(rng, ego_pose, boxes, n_azimuth: int) -> tuple:
             counts.append(0)
             continue
         local = (rng.random((40, 3)) - 0.5) * np.array([size[1], size[0], size[2]]) * 0.95
-        in_ego = centre_ego + local @ _rz(byaw - yaw).T
+        in_ego = centre_ego + local @ rotation_z(byaw - yaw).T
         extra.append((in_ego - np.array(LIDAR_TRANSLATION)) @ lidar_rot)
         counts.append(40)
     if extra:
@@ -421,15 +415,31 @@ def make_sample_scene(out, *, frames: int = 8, sweeps: bool = False, width: int 
 def _write_scene(root: Path, *, frames, sweeps, width, height, seed, scene_name, can_bus,
                  lidar_points, progress) -> int:
     """Write every table and blob into ``root``; return the number of images."""
-    tok = _token
     last_key_s = (frames - 1) * KEY_FRAME_US / 1e6
     ego = EgoMotion(-1.5, last_key_s + 4.0)
     tables: dict[str, list] = {name: [] for name in TABLES}
-    sx, sy = width / FULL_WIDTH, height / FULL_HEIGHT
+    log_token = _static_tables(tables, root, seed)
+    calib = _sensor_tables(tables, seed, width, height)
+    sample_tokens, sample_times = _sample_tables(tables, seed, frames, scene_name, log_token)
+    sd_rows = _sample_data_tables(tables, seed, calib, sample_tokens, sample_times, ego,
+                                  sweeps=sweeps, width=width, height=height)
+    lidar_clouds = _annotation_tables(tables, seed, sample_tokens, sample_times, ego,
+                                      lidar_points)
+    images = _write_blobs(root, seed, calib, sd_rows, lidar_clouds, ego, sweeps=sweeps,
+                          width=width, height=height, progress=progress)
+    if can_bus:
+        _write_can_bus(root, scene_name, ego, sample_times)
+    (root / VERSION).mkdir()
+    for name in TABLES:
+        with open(root / VERSION / f'{name}.json', 'w', encoding='utf-8') as f:
+            json.dump(tables[name], f, indent=1)
+    return images
 
-    # -- static tables -------------------------------------------------------------------
-    log_token = tok(seed, 'log')
-    map_token = tok(seed, 'map')
+
+def _static_tables(tables: dict, root: Path, seed: int) -> str:
+    """Fill log, map (writing its mask), category, attribute, visibility; return the log token."""
+    log_token = _token(seed, 'log')
+    map_token = _token(seed, 'map')
     tables['log'].append({'token': log_token, 'logfile': LOGFILE, 'vehicle': LOGFILE[:4],
                           'date_captured': '2018-08-01', 'location': LOCATION})
     map_file = f'maps/{map_token}.png'
@@ -440,35 +450,48 @@ def _write_scene(root: Path, *, frames, sweeps, width, height, seed, scene_name,
     mask[40:88, :] = 255
     Image.fromarray(mask).save(root / map_file)
     for name, (index, text) in sorted(CATEGORIES.items()):
-        tables['category'].append({'token': tok(seed, 'category', name), 'name': name,
+        tables['category'].append({'token': _token(seed, 'category', name), 'name': name,
                                    'description': text, 'index': index})
     for name, text in ATTRIBUTES.items():
-        tables['attribute'].append({'token': tok(seed, 'attribute', name), 'name': name,
+        tables['attribute'].append({'token': _token(seed, 'attribute', name), 'name': name,
                                     'description': text})
     for vis_token, level in VISIBILITIES:
         tables['visibility'].append({'token': vis_token, 'level': level,
                                      'description': f'visibility of whole object is {level}'})
-    channels = list(NUSCENES_CAMERAS) + ['LIDAR_TOP']
+    return log_token
+
+
+def _sensor_tables(tables: dict, seed: int, width: int, height: int) -> dict:
+    """Fill sensor and calibrated_sensor (intrinsics scaled to the image size).
+
+    Returns:
+        channel -> its calibrated_sensor record.
+    """
+    sx, sy = width / FULL_WIDTH, height / FULL_HEIGHT
     calib = {}
-    for ch in channels:
-        sensor_token = tok(seed, 'sensor', ch)
+    for ch in CHANNELS:
+        sensor_token = _token(seed, 'sensor', ch)
         modality = 'lidar' if ch == 'LIDAR_TOP' else 'camera'
         tables['sensor'].append({'token': sensor_token, 'channel': ch, 'modality': modality})
         if ch == 'LIDAR_TOP':
-            rot, trans, k = _rz(math.radians(LIDAR_YAW_DEG)), LIDAR_TRANSLATION, []
+            rot, trans, k = rotation_z(math.radians(LIDAR_YAW_DEG)), LIDAR_TRANSLATION, []
         else:
             rig = RIGS[ch]
             rot, trans = camera_rotation(rig.yaw_deg), rig.translation
             k = [[rig.focal * sx, 0.0, rig.cx * sx], [0.0, rig.focal * sy, rig.cy * sy],
                  [0.0, 0.0, 1.0]]
-        calib[ch] = {'token': tok(seed, 'calibrated_sensor', ch), 'sensor_token': sensor_token,
-                     'translation': list(trans), 'rotation': _rot_to_quat(rot),
-                     'camera_intrinsic': k}
+        calib[ch] = {'token': _token(seed, 'calibrated_sensor', ch),
+                     'sensor_token': sensor_token, 'translation': list(trans),
+                     'rotation': matrix_to_quat(rot).tolist(), 'camera_intrinsic': k}
         tables['calibrated_sensor'].append(calib[ch])
+    return calib
 
-    # -- samples and sample_data -----------------------------------------------------------
-    scene_token = tok(seed, 'scene', scene_name)
-    sample_tokens = [tok(seed, 'sample', i) for i in range(frames)]
+
+def _sample_tables(tables: dict, seed: int, frames: int, scene_name: str,
+                   log_token: str) -> tuple:
+    """Fill sample and scene; return (sample tokens, sample times in microseconds)."""
+    scene_token = _token(seed, 'scene', scene_name)
+    sample_tokens = [_token(seed, 'sample', i) for i in range(frames)]
     sample_times = [START_US + i * KEY_FRAME_US for i in range(frames)]
     for i, (s_tok, s_time) in enumerate(zip(sample_tokens, sample_times)):
         tables['sample'].append({'token': s_tok, 'timestamp': s_time,
@@ -480,21 +503,38 @@ def _write_scene(root: Path, *, frames, sweeps, width, height, seed, scene_name,
                             'last_sample_token': sample_tokens[-1], 'name': scene_name,
                             'description': 'Synthetic sample scene, gentle left turn, '
                                            'dvgt2_ros make_sample_scene'})
-    # Per channel: (timestamp, sample index, is_key_frame), time-ordered.
-    plan = {}
-    for ch in channels:
-        offset = 0 if ch == 'LIDAR_TOP' else RIGS[ch].offset_us
-        rows = []
-        for i in range(frames):
-            if sweeps and i > 0 and ch != 'LIDAR_TOP':
-                prev_key = sample_times[i - 1] + offset
-                for m in range(1, SWEEPS_PER_GAP + 1):
-                    rows.append((prev_key + m * SWEEP_US, i, False))
-            rows.append((sample_times[i] + offset, i, True))
-        plan[ch] = rows
+    return sample_tokens, sample_times
+
+
+def _capture_times(ch: str, sample_times: list, sweeps: bool) -> list:
+    """Return a channel's captures as (timestamp us, sample index, is_key_frame), in time order.
+
+    Cameras trigger at their rig offset from the LIDAR_TOP sample time; sweeps fill the gap
+    after the previous key frame.
+    """
+    offset = 0 if ch == 'LIDAR_TOP' else RIGS[ch].offset_us
+    rows = []
+    for i in range(len(sample_times)):
+        if sweeps and i > 0 and ch != 'LIDAR_TOP':
+            prev_key = sample_times[i - 1] + offset
+            for m in range(1, SWEEPS_PER_GAP + 1):
+                rows.append((prev_key + m * SWEEP_US, i, False))
+        rows.append((sample_times[i] + offset, i, True))
+    return rows
+
+
+def _sample_data_tables(tables: dict, seed: int, calib: dict, sample_tokens: list,
+                        sample_times: list, ego: EgoMotion, *, sweeps: bool, width: int,
+                        height: int) -> dict:
+    """Fill sample_data and one ego_pose per sample_data.
+
+    Returns:
+        channel -> its sample_data records, in time order.
+    """
     sd_rows = {}
-    for ch, rows in plan.items():
-        tokens = [tok(seed, 'sample_data', ch, t) for t, _, _ in rows]
+    for ch in CHANNELS:
+        rows = _capture_times(ch, sample_times, sweeps)
+        tokens = [_token(seed, 'sample_data', ch, t) for t, _, _ in rows]
         lst = []
         for j, (t_us, i, key) in enumerate(rows):
             folder = 'samples' if key else 'sweeps'
@@ -516,10 +556,19 @@ def _write_scene(root: Path, *, frames, sweeps, width, height, seed, scene_name,
     for rec in all_sd:
         x, y, yaw = ego.pose((rec['timestamp'] - START_US) / 1e6)
         tables['ego_pose'].append({'token': rec['ego_pose_token'], 'timestamp': rec['timestamp'],
-                                   'rotation': [float(v) for v in yaw_to_quat(yaw)],
+                                   'rotation': yaw_to_quat(yaw).tolist(),
                                    'translation': [x, y, 0.0]})
+    return sd_rows
 
-    # -- annotations -------------------------------------------------------------------------
+
+def _annotation_tables(tables: dict, seed: int, sample_tokens: list, sample_times: list,
+                       ego: EgoMotion, lidar_points: int) -> list:
+    """Fill instance and sample_annotation (lidar point counts from the generated clouds).
+
+    Returns:
+        the LIDAR_TOP cloud of every key frame, [N, 5] float32 each.
+    """
+    frames = len(sample_tokens)
     cat_tok = {c['name']: c['token'] for c in tables['category']}
     attr_tok = {a['name']: a['token'] for a in tables['attribute']}
     rng = np.random.default_rng(seed + 1)
@@ -536,8 +585,8 @@ def _write_scene(root: Path, *, frames, sweeps, width, height, seed, scene_name,
         lidar_clouds.append(cloud)
         lidar_counts.append(counts)
     for n, obj in enumerate(OBJECTS):
-        inst_token = tok(seed, 'instance', obj.name)
-        ann_tokens = [tok(seed, 'sample_annotation', obj.name, i) for i in range(frames)]
+        inst_token = _token(seed, 'instance', obj.name)
+        ann_tokens = [_token(seed, 'sample_annotation', obj.name, i) for i in range(frames)]
         tables['instance'].append({'token': inst_token, 'category_token': cat_tok[obj.category],
                                    'nbr_annotations': frames,
                                    'first_annotation_token': ann_tokens[0],
@@ -549,13 +598,18 @@ def _write_scene(root: Path, *, frames, sweeps, width, height, seed, scene_name,
                 'instance_token': inst_token, 'visibility_token': '4',
                 'attribute_tokens': [attr_tok[obj.attribute]],
                 'translation': [bx, by, bz], 'size': list(size),
-                'rotation': [float(v) for v in yaw_to_quat(byaw)],
+                'rotation': yaw_to_quat(byaw).tolist(),
                 'prev': ann_tokens[i - 1] if i else '',
                 'next': ann_tokens[i + 1] if i + 1 < frames else '',
                 'num_lidar_pts': int(lidar_counts[i][n]), 'num_radar_pts': 0})
+    return lidar_clouds
 
-    # -- blobs ---------------------------------------------------------------------------------
-    for ch in channels:
+
+def _write_blobs(root: Path, seed: int, calib: dict, sd_rows: dict, lidar_clouds: list,
+                 ego: EgoMotion, *, sweeps: bool, width: int, height: int,
+                 progress: bool) -> int:
+    """Write the LIDAR_TOP .pcd.bin files and render every camera JPEG; return the image count."""
+    for ch in CHANNELS:
         for folder in ('samples', 'sweeps') if sweeps else ('samples',):
             if folder == 'sweeps' and ch == 'LIDAR_TOP':
                 continue
@@ -573,19 +627,10 @@ def _write_scene(root: Path, *, frames, sweeps, width, height, seed, scene_name,
                                     width, height)
             for rec in sd_rows[ch]:
                 x, y, yaw = ego.pose((rec['timestamp'] - START_US) / 1e6)
-                noise_seed = int(tok(seed, 'noise', rec['token'])[:8], 16)
+                noise_seed = int(_token(seed, 'noise', rec['token'])[:8], 16)
                 img = renderer.render(view, (x, y), yaw, noise_seed)
                 Image.fromarray(img).save(root / rec['filename'], 'JPEG', quality=90)
                 bar.update(1)
-
-    # -- CAN bus -------------------------------------------------------------------------------
-    if can_bus:
-        _write_can_bus(root, scene_name, ego, sample_times)
-
-    (root / VERSION).mkdir()
-    for name in TABLES:
-        with open(root / VERSION / f'{name}.json', 'w', encoding='utf-8') as f:
-            json.dump(tables[name], f, indent=1)
     return len(cam_rows)
 
 
@@ -600,7 +645,7 @@ def _write_can_bus(root: Path, scene_name: str, ego: EgoMotion, sample_times) ->
         x, y, yaw = ego.pose(t)
         v, w = float(ego.speed(t)), float(ego.yaw_rate(t))
         pose.append({'accel': [EgoMotion.ACCEL, v * w, GRAVITY],
-                     'orientation': [float(q) for q in yaw_to_quat(yaw)],
+                     'orientation': yaw_to_quat(yaw).tolist(),
                      'pos': [x, y, 0.0], 'rotation_rate': [0.0, 0.0, w], 'utime': utime,
                      'vel': [v, 0.0, 0.0]})
     route = []

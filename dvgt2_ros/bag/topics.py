@@ -24,7 +24,9 @@ GT_EGO_FUTURE = '/ground_truth/ego_future'  # nav_msgs/Path in base_link at the 
 GT_BOXES = '/ground_truth/boxes'    # visualization_msgs/MarkerArray, one CUBE per annotation
 LIDAR_POINTS = '/lidar_top/points'  # sensor_msgs/PointCloud2 in the lidar frame
 
-# Driving command values on EGO_COMMAND (NAVSIM one-hot order).
+# Driving command values on EGO_COMMAND (NAVSIM one-hot order): indices into
+# dvgt2_ros.model.ego_status.COMMANDS, the one list of their names (not imported here, so that
+# the topic layout stays importable without torch, e.g. by the player).
 COMMAND_LEFT = 0
 COMMAND_STRAIGHT = 1
 COMMAND_RIGHT = 2

@@ -13,7 +13,9 @@ import json
 import shutil
 
 from dvgt2_ros.bag import BagError
+from dvgt2_ros.bag import convert
 from dvgt2_ros.bag import nuscenes as nus
+from dvgt2_ros.bag.nuscenes_tables import NuScenesTables, TABLE_NAMES
 from dvgt2_ros.bag.sample_scene import make_sample_scene
 from dvgt2_ros.bag.topics import COMMAND_LEFT, COMMAND_RIGHT, COMMAND_STRAIGHT, COMMAND_UNKNOWN
 from dvgt2_ros.bag.topics import NUSCENES_CAMERAS
@@ -37,7 +39,7 @@ class Tables:
     def __init__(self, root):
         self.root = root
         self.t = {}
-        for name in nus.TABLE_NAMES:
+        for name in TABLE_NAMES:
             self.t[name] = json.loads((root / VERSION / f'{name}.json').read_text())
         self.by = {name: {r['token']: r for r in rows} for name, rows in self.t.items()}
 
@@ -107,7 +109,7 @@ def tables(dataset):
 def key_bag(dataset, tmp_path_factory):
     """Convert the fixture with the defaults (key frames only, MCAP) plus --lidar."""
     out = tmp_path_factory.mktemp('bags')
-    report = nus.convert_scene(nus.NuScenesTables(dataset, VERSION), SCENE, out, lidar=True)
+    report = nus.convert_scene(NuScenesTables(dataset, VERSION), SCENE, out, lidar=True)
     return report
 
 
@@ -333,7 +335,7 @@ def test_key_frame_bag_message_by_message(dataset, tables, key_bag, bag_tools):
 
 
 def test_sweeps_add_every_camera_frame(dataset, tables, tmp_path, bag_tools):
-    report = nus.convert_scene(nus.NuScenesTables(dataset, VERSION), SCENE, tmp_path,
+    report = nus.convert_scene(NuScenesTables(dataset, VERSION), SCENE, tmp_path,
                                sweeps=True)
     topics = bag_tools.by_topic(bag_tools.read(report.path))
     per_cam = FRAMES + (FRAMES - 1) * SWEEPS_PER_GAP
@@ -391,7 +393,7 @@ def test_blacklisted_scene_ignores_can_files(tmp_path):
     root = tmp_path / 'data'
     _small_scene(root, frames=3, scene_name='scene-0161')   # has no CAN data in nuScenes
     assert (root / 'can_bus' / 'scene-0161_pose.json').is_file()
-    report = nus.convert_scene(nus.NuScenesTables(root, VERSION), 'scene-0161', tmp_path / 'b')
+    report = nus.convert_scene(NuScenesTables(root, VERSION), 'scene-0161', tmp_path / 'b')
     assert report.ego_motion_source == 'finite_difference'
     assert 'without CAN bus data' in report.ego_motion_detail
 
@@ -403,7 +405,7 @@ def test_missing_jpeg_raises_and_leaves_no_bag(tmp_path, capsys):
     victim.unlink()
     out = tmp_path / 'bags'
     with pytest.raises(BagError, match=victim.name) as err:
-        nus.convert_scene(nus.NuScenesTables(root, VERSION), SCENE, out)
+        nus.convert_scene(NuScenesTables(root, VERSION), SCENE, out)
     assert 'filename' in str(err.value)
     assert not out.exists() or not any(out.iterdir())
     rc = nus.main(['--dataroot', str(root), '--out', str(out), '--no-progress'])
@@ -417,7 +419,7 @@ def test_interrupted_conversion_leaves_no_bag(tmp_path, monkeypatch):
     root = tmp_path / 'data'
     _small_scene(root)
     calls = []
-    original = nus.make_compressed_image
+    original = convert.make_compressed_image
 
     def flaky(*args, **kwargs):
         calls.append(1)
@@ -425,10 +427,10 @@ def test_interrupted_conversion_leaves_no_bag(tmp_path, monkeypatch):
             raise KeyboardInterrupt
         return original(*args, **kwargs)
 
-    monkeypatch.setattr(nus, 'make_compressed_image', flaky)
+    monkeypatch.setattr(convert, 'make_compressed_image', flaky)
     out = tmp_path / 'bags'
     with pytest.raises(KeyboardInterrupt):
-        nus.convert_scene(nus.NuScenesTables(root, VERSION), SCENE, out)
+        nus.convert_scene(NuScenesTables(root, VERSION), SCENE, out)
     assert list(out.iterdir()) == []
 
 
@@ -436,7 +438,7 @@ def test_interrupted_conversion_leaves_no_bag(tmp_path, monkeypatch):
     ('sqlite3', 'none', ''), ('mcap', 'zstd', ''), ('sqlite3', 'zstd', 'message')])
 def test_storage_and_compression_round_trip(dataset, key_bag, tmp_path, bag_tools, storage,
                                             compress, mode):
-    report = nus.convert_scene(nus.NuScenesTables(dataset, VERSION), SCENE, tmp_path,
+    report = nus.convert_scene(NuScenesTables(dataset, VERSION), SCENE, tmp_path,
                                storage=storage, compress=compress, lidar=True)
     meta = bag_tools.metadata(report.path)
     assert meta['storage_identifier'] == storage
@@ -456,7 +458,7 @@ def test_storage_and_compression_round_trip(dataset, key_bag, tmp_path, bag_tool
 def test_refuses_to_overwrite_unless_asked(tmp_path):
     root = tmp_path / 'data'
     _small_scene(root, frames=2)
-    tables = nus.NuScenesTables(root, VERSION)
+    tables = NuScenesTables(root, VERSION)
     first = nus.convert_scene(tables, SCENE, tmp_path / 'bags')
     stamp = (first.path / 'metadata.yaml').stat().st_mtime_ns
     with pytest.raises(BagError, match='exists already'):
@@ -472,7 +474,7 @@ def test_missing_table_is_named(tmp_path):
     _small_scene(root, frames=2)
     (root / VERSION / 'ego_pose.json').unlink()
     with pytest.raises(BagError, match=r'ego_pose\.json.*missing table'):
-        nus.NuScenesTables(root, VERSION)
+        NuScenesTables(root, VERSION)
 
 
 def test_dangling_ego_pose_token_is_named(tmp_path):
@@ -483,7 +485,7 @@ def test_dangling_ego_pose_token_is_named(tmp_path):
     rows[4]['ego_pose_token'] = 'f' * 32
     path.write_text(json.dumps(rows))
     with pytest.raises(BagError, match=r"sample_data\.json.*'ego_pose_token'.*ffff") as err:
-        nus.convert_scene(nus.NuScenesTables(root, VERSION), SCENE, tmp_path / 'bags')
+        nus.convert_scene(NuScenesTables(root, VERSION), SCENE, tmp_path / 'bags')
     assert 'ego_pose.json' in str(err.value)
     assert not (tmp_path / 'bags').exists()
 
@@ -491,7 +493,7 @@ def test_dangling_ego_pose_token_is_named(tmp_path):
 def test_missing_camera_field_and_unknown_scene_are_named(tmp_path):
     root = tmp_path / 'data'
     _small_scene(root, frames=2)
-    tables = nus.NuScenesTables(root, VERSION)
+    tables = NuScenesTables(root, VERSION)
     with pytest.raises(BagError, match="no scene named 'scene-9999'.*scene-0103"):
         nus.convert_scene(tables, 'scene-9999', tmp_path / 'bags')
     cam = [sd for sd in tables.rows['sample_data'] if tables.channel(sd) == 'CAM_FRONT'][0]
@@ -556,7 +558,7 @@ def test_several_scenes_one_bag_each(tmp_path, capsys, bag_tools):
     _small_scene(tmp_path / 'b', frames=3, seed=12, scene_name='scene-0916', can_bus=False)
     shutil.copytree(tmp_path / 'a', root)
     shutil.copytree(tmp_path / 'b', root, dirs_exist_ok=True)
-    for name in nus.TABLE_NAMES:
+    for name in TABLE_NAMES:
         rows = {}
         for part in ('a', 'b'):
             for rec in json.loads((tmp_path / part / VERSION / f'{name}.json').read_text()):

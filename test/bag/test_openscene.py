@@ -222,6 +222,22 @@ def test_changing_extrinsic_raises(tmp_path):
         osc.convert_log(tmp_path, SPLIT, LOG, tmp_path / 'bags')
 
 
+def test_invalid_rotation_is_named(tmp_path):
+    def zero(frames):
+        frames[2]['ego2global_rotation'] = np.zeros(4)
+    make_log(tmp_path, frames=4, mutate=zero)
+    with pytest.raises(BagError, match=r"frame 2 .*'ego2global_rotation': invalid quaternion"):
+        osc.convert_log(tmp_path, SPLIT, LOG, tmp_path / 'bags')
+
+    def mirror(frames):
+        frames[0]['cams']['CAM_R1']['sensor2lidar_rotation'] = np.diag([1.0, 1.0, -1.0])
+    make_log(tmp_path, frames=2, mutate=mirror)
+    with pytest.raises(BagError, match=r"frame 0 .*cams\['CAM_R1'\]\['sensor2lidar_rotation'\]: "
+                                       r'not a proper rotation'):
+        osc.convert_log(tmp_path, SPLIT, LOG, tmp_path / 'bags')
+    assert not (tmp_path / 'bags').exists()
+
+
 def test_missing_camera_or_key_raises(tmp_path, capsys):
     make_log(tmp_path, frames=4, mutate=lambda frames: frames[3]['cams'].pop('CAM_R2'))
     with pytest.raises(BagError, match=r"frame 3 .*no camera 'CAM_R2'"):

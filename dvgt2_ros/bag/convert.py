@@ -1,0 +1,251 @@
+# Copyright 2026 The dvgt2_ros Authors
+# SPDX-License-Identifier: Apache-2.0
+"""What every dataset converter shares: the message plan, its write loop and the convert-many loop.
+
+A converter (:mod:`dvgt2_ros.bag.nuscenes`, :mod:`dvgt2_ros.bag.openscene`) first *plans* a
+bag: every message becomes an :class:`Event` holding its log time, a rank, a sequence number,
+the topic and a builder that makes the message only when it is written (so image bytes are
+read one at a time, and a bad dataset fails before a bag is opened). The plan is then written
+in (log time, rank, sequence) order by :func:`write_plan` through the atomic
+:class:`~dvgt2_ros.bag.writer.BagWriter`; :func:`convert_many` does that for several scenes or
+logs with a report per bag.
+
+The ``add_*`` steps plan the messages both datasets write the same way (camera info + image,
+map -> base_link, the per-key-frame ego messages, /tf_static).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Callable, Iterable, NamedTuple, Optional, Sequence
+
+from dvgt2_ros.bag.builders import make_accel, make_camera_info, make_compressed_image
+from dvgt2_ros.bag.builders import make_odometry, make_path, make_string, make_tf_message
+from dvgt2_ros.bag.builders import make_transform, make_uint8
+from dvgt2_ros.bag.errors import BagError
+from dvgt2_ros.bag.topics import BASE_FRAME, camera_frame_id, camera_info_topic
+from dvgt2_ros.bag.topics import DATASET_FRAME, EGO_ACCEL, EGO_COMMAND, EGO_ODOM, GT_BOXES
+from dvgt2_ros.bag.topics import GT_EGO_FUTURE, LIDAR_POINTS, MAP_FRAME, TF, TF_STATIC
+from dvgt2_ros.bag.writer import BagWriter
+from dvgt2_ros.geometry import matrix_to_quat
+from dvgt2_ros.json_io import dumps
+import numpy as np
+from tqdm import tqdm
+
+# Order of messages that share a stamp: transforms first (a reader can place everything that
+# follows), then the frame-level messages, then the lidar, the camera infos and last the images,
+# so that when the images of a key frame arrive its pose, ego state and command are known.
+RANKS = {TF_STATIC: 0, TF: 1, DATASET_FRAME: 2, EGO_ODOM: 3, EGO_ACCEL: 4, EGO_COMMAND: 5,
+         GT_EGO_FUTURE: 6, GT_BOXES: 7, LIDAR_POINTS: 9}
+OTHER_RANK = 8          # a topic not in RANKS
+CAMERA_INFO_RANK = 10   # the per-camera topics, whose names depend on the channel
+IMAGE_RANK = 11
+
+
+class Event(NamedTuple):
+    """One planned message: sorted by (t_ns, rank, seq), built only when written."""
+
+    t_ns: int
+    rank: int
+    seq: int
+    topic: str
+    build: Callable[[], object]
+
+
+class Plan:
+    """The messages of one bag, collected in any order and handed out time-ordered."""
+
+    def __init__(self):
+        self.events: list[Event] = []
+
+    def add(self, t_ns: int, topic: str, build: Callable[[], object],
+            rank: Optional[int] = None) -> None:
+        """Plan one message.
+
+        Args:
+            t_ns: log time (= header stamp), nanoseconds.
+            topic: topic name.
+            build: returns the rosbags message when called (at write time).
+            rank: order among messages of equal stamp; default: the topic's entry in RANKS.
+        """
+        rank = RANKS.get(topic, OTHER_RANK) if rank is None else rank
+        self.events.append(Event(int(t_ns), rank, len(self.events), topic, build))
+
+    def first_ns(self) -> int:
+        """Return the earliest planned log time, nanoseconds.
+
+        Raises:
+            BagError: if nothing is planned yet.
+        """
+        if not self.events:
+            raise BagError('the bag plan is empty: no message to write')
+        return min(e.t_ns for e in self.events)
+
+    def ordered(self) -> list[Event]:
+        """Return the events sorted by (t_ns, rank, seq): the bag's message order."""
+        return sorted(self.events, key=lambda e: e[:3])
+
+
+# -- planning steps both converters share ---------------------------------------------------------
+
+def add_camera_image(plan: Plan, t_ns: int, channel: str, image_topic: str, path: Path,
+                     width: int, height: int, k: np.ndarray, d=None) -> None:
+    """Plan one camera frame: its CameraInfo and the CompressedImage of the JPEG file as it is.
+
+    Args:
+        plan: the bag's plan.
+        t_ns: the image's stamp, nanoseconds.
+        channel: camera channel, e.g. 'CAM_FRONT' (frame id = lower-case channel).
+        image_topic: the CompressedImage topic.
+        path: the JPEG file, read when the message is written.
+        width: image width, pixels.
+        height: image height, pixels.
+        k: [3, 3] intrinsics, pixels.
+        d: [5] plumb_bob distortion (k1 k2 p1 p2 k3); None for rectified images (zeros).
+    """
+    frame_id = camera_frame_id(channel)
+    plan.add(t_ns, camera_info_topic(channel),
+             lambda: make_camera_info(t_ns, frame_id, width, height, k, d), rank=CAMERA_INFO_RANK)
+    plan.add(t_ns, image_topic,
+             lambda: make_compressed_image(t_ns, frame_id, read_bytes(path, 'image'), 'jpeg'),
+             rank=IMAGE_RANK)
+
+
+def add_ego_transform(plan: Plan, t_ns: int, translation, q_wxyz) -> None:
+    """Plan one /tf message map -> base_link.
+
+    Args:
+        plan: the bag's plan.
+        t_ns: stamp, nanoseconds.
+        translation: [3] ego position in map, metres.
+        q_wxyz: [4] rotation map <- base_link, (w, x, y, z).
+    """
+    plan.add(t_ns, TF, lambda: make_tf_message(
+        [make_transform(t_ns, MAP_FRAME, BASE_FRAME, translation, q_wxyz)]))
+
+
+def future_pose(t_us: int, translation: np.ndarray, rotation: np.ndarray,
+                origin_translation: np.ndarray, origin_rotation: np.ndarray) -> tuple:
+    """Express a later ego pose in the current base_link (one /ground_truth/ego_future pose).
+
+    Args:
+        t_us: time of the later pose, microseconds.
+        translation: [3] later ego position in map, metres.
+        rotation: [3, 3] later rotation map <- base_link.
+        origin_translation: [3] current ego position in map, metres.
+        origin_rotation: [3, 3] current rotation map <- base_link.
+
+    Returns:
+        (t_us, xyz [3] metres, q_wxyz [4]) in the current base_link.
+    """
+    xyz = origin_rotation.T @ (translation - origin_translation)
+    return t_us, xyz, matrix_to_quat(origin_rotation.T @ rotation)
+
+
+def add_ego_frame(plan: Plan, t_ns: int, *, info: dict, translation, q_wxyz, linear, angular,
+                  accel, command: int, future: Sequence[tuple]) -> None:
+    """Plan a key frame's /dataset/frame, /ego/odom, /ego/accel, /ego/command and ego future.
+
+    Args:
+        plan: the bag's plan.
+        t_ns: the key frame's stamp, nanoseconds.
+        info: the frame's JSON record (written made plain, keys sorted).
+        translation: [3] ego position in map, metres.
+        q_wxyz: [4] rotation map <- base_link, (w, x, y, z).
+        linear: [3] velocity in base_link, m/s.
+        angular: [3] angular velocity in base_link, rad/s.
+        accel: [3] linear acceleration in base_link, m/s^2.
+        command: driving command, NAVSIM order (the COMMAND_* of :mod:`dvgt2_ros.bag.topics`).
+        future: [(t_us, xyz [3], q_wxyz [4])] later ego poses in this base_link
+            (see :func:`future_pose`).
+    """
+    text = dumps(info, sort_keys=True)
+    plan.add(t_ns, DATASET_FRAME, lambda: make_string(text))
+    plan.add(t_ns, EGO_ODOM, lambda: make_odometry(
+        t_ns, MAP_FRAME, BASE_FRAME, translation, q_wxyz, linear, angular))
+    plan.add(t_ns, EGO_ACCEL, lambda: make_accel(t_ns, BASE_FRAME, accel))
+    plan.add(t_ns, EGO_COMMAND, lambda: make_uint8(command))
+    plan.add(t_ns, GT_EGO_FUTURE, lambda: make_path(
+        t_ns, BASE_FRAME, [(t_us * 1000, xyz, q) for t_us, xyz, q in future]))
+
+
+def add_static_transforms(plan: Plan, transforms: Iterable[tuple]) -> None:
+    """Plan the one /tf_static message, at the first stamp of the bag (so it is read first).
+
+    Call it after every other message is planned.
+
+    Args:
+        plan: the bag's plan.
+        transforms: (parent, child, translation [3] metres, q_wxyz [4]) per sensor frame.
+    """
+    t0 = plan.first_ns()
+    transforms = list(transforms)
+    plan.add(t0, TF_STATIC, lambda: make_tf_message(
+        [make_transform(t0, parent, child, tr, q) for parent, child, tr, q in transforms]))
+
+
+# -- writing --------------------------------------------------------------------------------------
+
+def write_plan(events: Iterable[Event], path, *, storage: str = 'mcap', compress: str = 'none',
+               overwrite: bool = False, progress: bool = False) -> dict:
+    """Write planned events, in the given order, into the bag folder ``path`` (atomically).
+
+    Args:
+        events: the plan's events, usually :meth:`Plan.ordered`.
+        path: the bag folder; its name labels the progress bar.
+        storage: 'mcap' or 'sqlite3'.
+        compress: 'none' or 'zstd'.
+        overwrite: replace an existing bag.
+        progress: tqdm bar over the messages.
+
+    Returns:
+        messages written per topic.
+
+    Raises:
+        BagError: for a write error or a builder's dataset error; no bag folder is left.
+    """
+    path = Path(path)
+    with BagWriter(path, storage=storage, compress=compress, overwrite=overwrite) as bag:
+        for event in tqdm(events, desc=path.name, unit='msg', disable=not progress,
+                          leave=False):
+            bag.write(event.topic, event.build(), event.t_ns)
+    return dict(bag.counts)
+
+
+def convert_many(names: Sequence[str], convert_one: Callable[[str], object], *, unit: str,
+                 progress: bool = False, on_done: Optional[Callable] = None) -> list:
+    """Convert several scenes or logs one after the other, one bag each.
+
+    Args:
+        names: the scene or log names, in conversion order.
+        convert_one: converts one name and returns its report.
+        unit: what a name is ('scene', 'log'), for the progress bar.
+        progress: tqdm bar over the names (shown for two names or more).
+        on_done: called with each report as soon as its bag is complete.
+
+    Returns:
+        the reports, in the order of ``names``.
+    """
+    reports = []
+    for name in tqdm(names, desc=f'{unit}s', unit=unit, disable=not progress or len(names) < 2):
+        report = convert_one(name)
+        reports.append(report)
+        if on_done is not None:
+            on_done(report)
+    return reports
+
+
+def read_bytes(path: Path, what: str) -> bytes:
+    """Return a file's bytes (an image, a point cloud) as they are.
+
+    Args:
+        path: the file.
+        what: what the file is, for the message, e.g. 'image'.
+
+    Raises:
+        BagError: naming the file when it cannot be read.
+    """
+    try:
+        return Path(path).read_bytes()
+    except OSError as err:
+        raise BagError(f'{str(path)!r}: cannot read {what}: {err.strerror}') from err
