@@ -9,11 +9,18 @@ Example::
     result = stream.step(Frame(images=[front, front_right, ...], stamp_ns=t))
 """
 
-from dvgt2_ros.model.config import config_from_official, DVGT2Config
-from dvgt2_ros.model.dvgt2 import DVGT2
-from dvgt2_ros.model.errors import ModelError
-from dvgt2_ros.model.stream import DVGT2Stream, Frame, FrameResult, StreamOptions
-from dvgt2_ros.model.weights import load_model
+import importlib
 
-__all__ = ['DVGT2', 'DVGT2Config', 'DVGT2Stream', 'Frame', 'FrameResult', 'ModelError',
-           'StreamOptions', 'config_from_official', 'load_model']
+#: Public name -> module. Imported on first use (PEP 562), so that the torch-free modules of
+#: this package (errors, ego_status) can be used without loading torch (~2 s).
+_EXPORTS = {'DVGT2': 'dvgt2', 'DVGT2Config': 'config', 'DVGT2Stream': 'stream', 'Frame': 'stream',
+            'FrameResult': 'stream', 'ModelError': 'errors', 'StreamOptions': 'stream',
+            'config_from_official': 'config', 'load_model': 'weights'}
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str):
+    """Import a public name's module on first access."""
+    if name not in _EXPORTS:
+        raise AttributeError(f'module {__name__!r} has no attribute {name!r}')
+    return getattr(importlib.import_module(f'{__name__}.{_EXPORTS[name]}'), name)

@@ -15,11 +15,11 @@ from __future__ import annotations
 import sys
 import threading
 import time
+import traceback
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from dvgt2_ros.cli import run_main, Terminated
+from dvgt2_ros.cli import one_line, run_main, Terminated
 from dvgt2_ros.geometry import ns_to_s, stamp_to_ns
-from dvgt2_ros.model.errors import ModelError
 from dvgt2_ros.ros import messages, parameters
 from dvgt2_ros.runtime import settings as settings_table
 from dvgt2_ros.runtime.errors import RuntimeInputError
@@ -51,6 +51,12 @@ RELIABLE_OUT = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
 RELIABLE_CLOUD = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
                             durability=DurabilityPolicy.VOLATILE,
                             history=HistoryPolicy.KEEP_LAST, depth=2)
+
+
+#: Diagnostics stay at ERROR (failed frames) or WARN (rejected input) this long (s).
+STATUS_WINDOW_S = 5.0
+#: Distinct errors whose traceback is logged (the first time each occurs).
+MAX_LOGGED_FAILURES = 64
 
 
 class Dvgt2Node(Node):
@@ -91,6 +97,10 @@ class Dvgt2Node(Node):
         self._last_published_ns: int | None = None
         self._frame_times: list[float] = []
         self._received = [0] * len(self.settings.camera_topics)
+        self._rejected_at: float | None = None
+        self._failed_at: float | None = None
+        self._last_failure = ''
+        self._logged_failures: set[str] = set()
         self._stop = threading.Event()
         self._worker = threading.Thread(target=self._work, name='dvgt2-model', daemon=True)
         self._worker.start()
@@ -196,18 +206,12 @@ class Dvgt2Node(Node):
                 result = self.pipeline.process(synced)
             except RuntimeInputError as exc:
                 self.stats['decode_errors'] += 1
-                log.warning(f'frame at {ns_to_s(synced.stamp_ns):.3f} s skipped: {exc}',
-                            throttle_duration_sec=2)
-                continue
-            except ModelError as exc:
-                self.stats['model_errors'] += 1
-                log.error(f'frame at {ns_to_s(synced.stamp_ns):.3f} s failed: {exc}',
-                          throttle_duration_sec=2)
+                self._rejected_at = time.monotonic()
+                log.warning(f'frame at {ns_to_s(synced.stamp_ns):.3f} s rejected (bad input): '
+                            f'{exc}', throttle_duration_sec=2)
                 continue
             except Exception as exc:  # noqa: B902 - the node must survive any frame
-                self.stats['model_errors'] += 1
-                log.error(f'unexpected error on frame {ns_to_s(synced.stamp_ns):.3f} s: '
-                          f'{type(exc).__name__}: {exc}', throttle_duration_sec=2)
+                self._on_failure(synced, exc)
                 continue
             if result.reset_reason:
                 log.info(f'stream reset: {result.reset_reason}')
@@ -215,6 +219,26 @@ class Dvgt2Node(Node):
                 self.stats['warnings'] += 1
                 log.warning(warning, throttle_duration_sec=10)
             self._publish(result)
+
+    def _on_failure(self, synced, exc: Exception) -> None:
+        """Count a failed frame, log it (with its traceback once per distinct error), and reset.
+
+        A step that failed half-way may have written the K/V cache or the ego window without
+        finishing the frame, so the stream restarts from the next good frame.
+        """
+        self.stats['model_errors'] += 1
+        self._failed_at = time.monotonic()
+        self._last_failure = one_line(f'{type(exc).__name__}: {exc}')
+        log = self.get_logger()
+        where = f'frame at {ns_to_s(synced.stamp_ns):.3f} s failed'
+        if self._last_failure not in self._logged_failures:
+            if len(self._logged_failures) < MAX_LOGGED_FAILURES:
+                self._logged_failures.add(self._last_failure)
+            trace = ''.join(traceback.format_exception(exc))
+            log.error(f'{where}: {self._last_failure}; the stream is reset\n{trace}')
+        else:
+            log.error(f'{where} again: {self._last_failure}', throttle_duration_sec=5)
+        self.pipeline.request_reset(f'the previous frame failed ({self._last_failure})')
 
     def _publish(self, result) -> None:
         start = time.perf_counter()
@@ -240,6 +264,8 @@ class Dvgt2Node(Node):
                                               pipeline.camera_silence_s())
                   if age is None or age > self.settings.camera_timeout]
         level, summary = DiagnosticStatus.OK, 'streaming'
+        if self._rejected_at is not None and now - self._rejected_at <= STATUS_WINDOW_S:
+            level, summary = DiagnosticStatus.WARN, 'camera input rejected in the last 5 s'
         if silent:
             level, summary = DiagnosticStatus.WARN, f'no images from {silent}'
             if any(age is not None for age in pipeline.camera_silence_s()):
@@ -247,8 +273,11 @@ class Dvgt2Node(Node):
                     f'camera(s) silent for more than {self.settings.camera_timeout} s: {silent}',
                     throttle_duration_sec=5)
         if self.session.untrained:
-            level = DiagnosticStatus.WARN
+            level = max(level, DiagnosticStatus.WARN)
             summary = f'UNTRAINED random weights; {summary}'
+        if self._failed_at is not None and now - self._failed_at <= STATUS_WINDOW_S:
+            level = DiagnosticStatus.ERROR
+            summary = f'frames FAILED in the last {STATUS_WINDOW_S:g} s: {self._last_failure}'
         values = {
             'device': self.session.device, 'dtype': self.session.dtype,
             'preset': self.session.config.name, 'parameters': self.session.parameters,
@@ -258,6 +287,7 @@ class Dvgt2Node(Node):
             'frames_dropped_busy': self.slot.replaced,
             'frames_rejected_input': self.stats['decode_errors'],
             'frames_failed_model': self.stats['model_errors'],
+            'last_failure': self._last_failure,
             'sets_matched': sync.matched, 'sets_skipped_rate': pipeline.sampler.skipped,
             'sync_dropped_per_camera': sync.dropped, 'sync_late_per_camera': sync.late,
             'sync_overflow_per_camera': sync.overflow,

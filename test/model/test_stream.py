@@ -170,14 +170,44 @@ def test_bad_frames_are_rejected_with_the_reason(model, clip):
     assert stream.step(Frame(images=torch.rand(VIEWS, 3, 48, 48))).index == 0
 
 
+#: bf16 vs fp32, max |difference| / max |fp32 output| per output (measured <= 0.0087 / 0.0018 /
+#: 0.0028 / 0.0043 / 0.0038 / 0.0082 on the CI CPU; the golden README saw up to 0.05 on points).
+BF16_RELATIVE_BOUND = {'points': 0.03, 'points_conf': 0.008, 'diff_traj_reg_list': 0.012,
+                       'diff_traj_cls_list': 0.016, 'diff_poses_reg_list': 0.015,
+                       'diff_poses_cls_list': 0.03}
+
+
 def test_bfloat16_autocast_keeps_heads_in_fp32_and_the_cache_in_bf16(model, clip):
     fp32, _ = run(model, clip[:3], window=2)
-    bf16, stream = run(model, clip[:3], window=2, dtype='bfloat16')
+    seen = {'head': [], 'aggregator': []}
+
+    def record(part):
+        def hook(module, args):
+            dtypes = {a.dtype for a in args
+                      if isinstance(a, torch.Tensor) and a.is_floating_point()}
+            seen[part].append((type(module).__name__, dtypes, torch.is_autocast_enabled('cpu')))
+        return hook
+    handles = [m.register_forward_pre_hook(record('head'))
+               for head in (model.point_head, model.ego_pose_head) for m in head.modules()]
+    handles += [m.register_forward_pre_hook(record('aggregator'))
+                for m in model.aggregator.modules() if isinstance(m, torch.nn.Linear)]
+    try:
+        bf16, stream = run(model, clip[:3], window=2, dtype='bfloat16')
+    finally:
+        for handle in handles:
+            handle.remove()
+    # every head module ran with autocast off and on float32 inputs only
+    assert len(seen['head']) > 50
+    assert not [s for s in seen['head'] if s[2] or s[1] - {torch.float32}]
+    # ... while the aggregator really ran under bf16 autocast
+    assert seen['aggregator'] and all(enabled for _, _, enabled in seen['aggregator'])
     assert stream.state.kv.keys.dtype == torch.bfloat16
     assert stream.cache_bytes == model.kv_cache_bytes(
         VIEWS, HEIGHT, WIDTH, frames=2, dtype=torch.bfloat16) + stream.state.ego.nbytes
     for a, b in zip(fp32, bf16):
-        assert b.raw['points'].dtype == torch.float32 and np.isfinite(b.points).all()
-        # bf16 matmuls move the outputs a little (the golden README saw up to 0.05 on points)
-        scale = np.abs(a.raw['points'].numpy()).max()
-        assert np.abs(a.raw['points'].numpy() - b.raw['points'].numpy()).max() < 0.1 * scale
+        assert np.isfinite(b.points).all()
+        for key, bound in BF16_RELATIVE_BOUND.items():
+            x = a.raw[key][-1] if isinstance(a.raw[key], list) else a.raw[key]
+            y = b.raw[key][-1] if isinstance(b.raw[key], list) else b.raw[key]
+            relative = float((x - y).abs().max() / x.abs().max())
+            assert 0 < relative < bound, (key, relative)

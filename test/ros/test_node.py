@@ -4,7 +4,7 @@
 
 import io
 
-from diagnostic_msgs.msg import DiagnosticArray
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from dvgt2_ros.geometry import NS_PER_S, stamp_to_ns
 from dvgt2_ros.ros import messages
 from dvgt2_ros.ros.dvgt2_node import Dvgt2Node
@@ -241,3 +241,51 @@ def test_invalid_parameters_are_rejected_at_start(spinner):
                                                                value=['jpeg'])])
     with pytest.raises(InvalidParameterValueException, match='window'):
         Dvgt2Node(context=spinner.context, parameter_overrides=[Parameter('window', value=0)])
+
+
+def test_a_failing_model_is_loud_resets_the_stream_and_recovers(rig_factory, waiter,
+                                                                monkeypatch):
+    import dvgt2_ros.ros.dvgt2_node as node_module
+    monkeypatch.setattr(node_module, 'STATUS_WINDOW_S', 1.5)
+    rig, node = rig_factory('/failing', 2, 'compressed')
+    stream = node.session.stream
+    real_postprocess = stream._postprocess
+    failures = {'left': 2}
+    logged = []
+    monkeypatch.setattr(node.get_logger(), 'error', lambda msg, **kw: logged.append(msg))
+
+    def fail_after_the_model_ran(*args, **kwargs):
+        # the model has already advanced the cache, the ego window and the frame index
+        if failures['left']:
+            failures['left'] -= 1
+            raise RuntimeError('simulated device failure')
+        return real_postprocess(*args, **kwargs)
+    monkeypatch.setattr(stream, '_postprocess', fail_after_the_model_ran)
+    rng = np.random.default_rng(5)
+
+    def status():
+        return rig.diagnostics[-1].status[0] if rig.diagnostics else None
+    payload_messages(rig, 'compressed', 60 * NS, rng)
+    assert waiter(lambda: node.stats['model_errors'] == 1, 60)
+    assert waiter(lambda: status() is not None and status().level == DiagnosticStatus.ERROR, 5)
+    assert 'simulated device failure' in status().message
+    payload_messages(rig, 'compressed', 60 * NS + NS // 2, rng)
+    assert waiter(lambda: node.stats['model_errors'] == 2, 60)
+    # the traceback is logged once per distinct error, later repeats are one line
+    assert sum('Traceback' in m for m in logged) == 1 and len(logged) == 2
+    assert 'RuntimeError: simulated device failure' in logged[0]
+    good = payload_messages(rig, 'compressed', 61 * NS, rng)
+    assert waiter(lambda: len(rig.received['trajectory']) == 1, 60)
+    # the frame after the failure starts a fresh stream: frame index 0, identity motion
+    assert node.pipeline.resets >= 1
+    assert 'the previous frame failed (RuntimeError: simulated device failure)' in \
+        node.pipeline.reset_reasons[-1]
+    motion = rig.received['ego_motion'][0].pose
+    assert (motion.position.x, motion.position.y, motion.orientation.w) == (0.0, 0.0, 1.0)
+    reference = Session(node.settings)
+    check_outputs(rig, node, reference, [good], waiter)
+    # the ERROR clears once no frame has failed for the status window
+    assert waiter(lambda: status().level != DiagnosticStatus.ERROR, 10)
+    values = {kv.key: kv.value for kv in status().values}
+    assert values['frames_failed_model'] == '2'
+    assert values['last_failure'] == 'RuntimeError: simulated device failure'
