@@ -18,11 +18,11 @@ EXECUTABLES = {
     'make_sample_scene': 'dvgt2_ros.bag.sample_scene:main',
     'play_bag': 'dvgt2_ros.ros.player:main',
     'run_bag': 'dvgt2_ros.ros.runner:main',
-    'benchmark_streaming': 'dvgt2_ros.evaluation.benchmark_streaming:main',
-    'benchmark_node': 'dvgt2_ros.evaluation.benchmark_node:main',
-    'benchmark_gpu': 'dvgt2_ros.evaluation.benchmark_gpu:main',
-    'benchmark_checkpoint': 'dvgt2_ros.evaluation.benchmark_checkpoint:main',
-    'cost_table': 'dvgt2_ros.evaluation.cost_table:main',
+    'benchmark_streaming': 'dvgt2_ros.benchmarks.streaming:main',
+    'benchmark_node': 'dvgt2_ros.benchmarks.node:main',
+    'benchmark_gpu': 'dvgt2_ros.benchmarks.gpu:main',
+    'benchmark_checkpoint': 'dvgt2_ros.benchmarks.checkpoint:main',
+    'cost_table': 'dvgt2_ros.benchmarks.cost_table:main',
     'evaluate': 'dvgt2_ros.evaluation.evaluate:main',
 }
 

@@ -13,11 +13,9 @@ import numbers
 from pathlib import Path
 
 from dvgt2_ros.evaluation.errors import EvaluationError
-from dvgt2_ros.evaluation.metrics import box_corners
-from dvgt2_ros.evaluation.metrics import depth_valid_mask
-from dvgt2_ros.evaluation.metrics import EGO_CENTRE_OFFSET_M
-from dvgt2_ros.evaluation.metrics import EGO_LENGTH_M
-from dvgt2_ros.evaluation.metrics import EGO_WIDTH_M
+from dvgt2_ros.evaluation.metrics.depth import depth_valid_mask
+from dvgt2_ros.evaluation.metrics.planning import box_corners, EGO_CENTRE_OFFSET_M, EGO_LENGTH_M
+from dvgt2_ros.evaluation.metrics.planning import EGO_WIDTH_M
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 import numpy as np
@@ -63,9 +61,9 @@ def plot_trajectory(path_png, pred, gt=None, candidates=None, title='', size_px=
     The frame is FLU (the ego frame at time 0): x forward points **up** the page and y left points
     **left** (the horizontal axis is y, increasing to the left). Each path is drawn from the
     origin (the ego at time 0, shown with its box of
-    :data:`~dvgt2_ros.evaluation.metrics.EGO_LENGTH_M` x
-    :data:`~dvgt2_ros.evaluation.metrics.EGO_WIDTH_M`) through its waypoints; both axes have the
-    same scale.
+    :data:`~dvgt2_ros.evaluation.metrics.planning.EGO_LENGTH_M` x
+    :data:`~dvgt2_ros.evaluation.metrics.planning.EGO_WIDTH_M`) through its waypoints; both axes
+    have the same scale.
 
     Args:
         path_png: output PNG file.
@@ -122,10 +120,10 @@ def plot_depth_error(path_png, pred_depth, gt_depth, title='', valid=None, min_d
     """Draw the per-pixel absolute relative depth error and its histogram.
 
     Left: image of ``|pred - gt| / gt`` on the pixels scored by
-    :func:`~dvgt2_ros.evaluation.metrics.depth_metrics` (same validity rule, no alignment), colour
-    scale clipped to ``[0, max_error]``, unscored pixels left blank. Right: histogram of the same
-    values (clipped to ``max_error`` so the last bin collects the tail), titled with their mean
-    (Abs Rel) and pixel count.
+    :func:`~dvgt2_ros.evaluation.metrics.depth.depth_metrics` (same validity rule, no alignment),
+    colour scale clipped to ``[0, max_error]``, unscored pixels left blank. Right: histogram of the
+    same values (clipped to ``max_error`` so the last bin collects the tail), titled with their
+    mean (Abs Rel) and pixel count.
 
     Args:
         path_png: output PNG file.
@@ -145,8 +143,9 @@ def plot_depth_error(path_png, pred_depth, gt_depth, title='', valid=None, min_d
     Raises:
         EvaluationError: ``pred_depth`` and ``gt_depth`` are not non-empty ``[H, W]`` arrays of the
             same shape, ``max_error`` is not a finite positive number, ``valid``, ``min_depth`` or
-            ``max_depth`` is rejected by :func:`~dvgt2_ros.evaluation.metrics.depth_valid_mask`,
-            ``size_px`` is not two integers >= 16, or ``dpi`` is not a positive integer.
+            ``max_depth`` is rejected by
+            :func:`~dvgt2_ros.evaluation.metrics.depth.depth_valid_mask`, ``size_px`` is not two
+            integers >= 16, or ``dpi`` is not a positive integer.
     """
     pred = np.asarray(pred_depth, dtype=np.float64)
     gt = np.asarray(gt_depth, dtype=np.float64)

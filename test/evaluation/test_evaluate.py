@@ -2,11 +2,13 @@
 # SPDX-License-Identifier: Apache-2.0
 """Tests of the evaluate command on a tiny sample scene (and a tiny OpenScene log).
 
-The end-to-end test runs the untrained tiny model; every other test feeds a hand-made results npz
-through ``--results-npz`` whose answers are known: the prediction is built here from the bag's
-own ground truth with independent geometry (scipy rotations, this file's transform chain), so
-that a perfect prediction must score L2 = 0, AUC = 100 %, Abs Rel = 0, and a known error must
-score exactly that error.
+The command is a thin CLI over ground_truth, results, scoring and report, so these tests check
+the whole chain through ``main``. The end-to-end test runs the untrained tiny model; every other
+test feeds a hand-made results npz through ``--results-npz`` whose answers are known: the
+prediction is built here from the bag's own ground truth with independent geometry (scipy
+rotations, this file's transform chain), so that a perfect prediction must score L2 = 0,
+AUC = 100 %, Abs Rel = 0, and a known error must score exactly that error. Input errors exit 2
+(:mod:`dvgt2_ros.cli`).
 """
 
 import csv
@@ -15,13 +17,13 @@ import math
 from pathlib import Path
 import pickle
 
-from dvgt2_ros.bag import nuscenes, openscene
+from dvgt2_ros.bag import openscene
 from dvgt2_ros.bag.builders import make_string
-from dvgt2_ros.bag.sample_scene import make_sample_scene
 from dvgt2_ros.bag.topics import NUSCENES_CAMERAS, nuscenes_image_topic, OPENSCENE_CAMERAS
 from dvgt2_ros.bag.writer import BagWriter
-from dvgt2_ros.evaluation import metrics
-from dvgt2_ros.evaluation.evaluate import CameraModel, main, model_intrinsics
+from dvgt2_ros.evaluation.evaluate import main
+from dvgt2_ros.evaluation.metrics.depth import project_points_to_depth
+from dvgt2_ros.evaluation.metrics.navsim import read_navsim_trajectories
 import numpy as np
 from PIL import Image
 import pytest
@@ -31,8 +33,7 @@ from scipy.spatial.transform import Rotation
 
 ROOT = Path(__file__).resolve().parents[2]
 PARAMS = str(ROOT / 'config' / 'nuscenes.yaml')
-KEY_FRAMES = 8        # frames 0 and 1 have the full 6-key-frame (3 s) GT future
-WIDTH, HEIGHT = 160, 90
+KEY_FRAMES = 8        # frames 0 and 1 have the full 6-key-frame (3 s) GT future (conftest.py)
 MODEL_H, MODEL_W = 288, 512   # round(90 * 512 / 160 / 16) * 16 = 288: a plain x3.2 scale
 SCALE = 512 / 160
 NS = 1_000_000_000
@@ -46,16 +47,8 @@ EXPECTED_COLUMNS = ['scene', 'dataset', 'frames', 'l2_avg_1s', 'l2_avg_2s', 'l2_
 
 
 # ----------------------------------------------------------------------------------------------
-# Fixtures and independent geometry
+# Independent geometry (the scene_bag fixture is in conftest.py)
 # ----------------------------------------------------------------------------------------------
-
-@pytest.fixture(scope='module')
-def scene_bag(tmp_path_factory):
-    root = tmp_path_factory.mktemp('evaluate')
-    make_sample_scene(root / 'nuscenes', frames=KEY_FRAMES, width=WIDTH, height=HEIGHT)
-    nuscenes.convert(root / 'nuscenes', 'v1.0-mini', root / 'bags', lidar=True)
-    return root / 'bags' / 'scene-0103'
-
 
 def rigid(translation, rotation):
     """Return the 4x4 matrix of a ROS translation and quaternion (scipy, x y z w)."""
@@ -177,8 +170,8 @@ def oracle(truth, lateral=0.0, depth_scale=1.0, translation_scale=1.0, waypoints
             from_lidar = to_cam @ truth.tf[t_lidar] @ truth.static['lidar_top']
             from_frame = to_cam @ world[n]
             in_cam = sweep @ from_lidar[:3, :3].T + from_lidar[:3, 3]
-            depth = metrics.project_points_to_depth(in_cam, k, MODEL_H, MODEL_W,
-                                                    depth_type='ray').reshape(-1)
+            depth = project_points_to_depth(in_cam, k, MODEL_H, MODEL_W,
+                                            depth_type='ray').reshape(-1)
             known = np.isfinite(depth)
             depth = np.where(known, depth * depth_scale, 5.0)
             in_cam_pred = rays * depth[:, None]
@@ -323,20 +316,6 @@ def test_driving_into_the_lead_car_collides_at_every_step(scene_bag, truth, tmp_
         assert scene[f'collision_avg_{h}s_pct'] == 100.0
 
 
-def test_model_intrinsics_follow_the_resize_and_crop():
-    k = np.array([[1266.4, 0.0, 816.3], [0.0, 1266.4, 491.5], [0.0, 0.0, 1.0]])
-    scaled = model_intrinsics(CameraModel('cam', 1600, 900, k, np.zeros(5)), 288, 512)
-    s = 512 / 1600                                   # 900 * 0.32 = 288 rows, no crop
-    np.testing.assert_allclose(scaled, [[1266.4 * s, 0.0, s * 816.8 - 0.5],
-                                        [0.0, 1266.4 * s, s * 492.0 - 0.5], [0.0, 0.0, 1.0]])
-    # portrait 800 x 1600 -> 512 x 1024, centre crop of 512 rows drops 256 at the top
-    scaled = model_intrinsics(CameraModel('cam', 800, 1600, k, np.zeros(5)), 512, 512)
-    assert scaled[1, 2] == pytest.approx(0.64 * 492.0 - 0.5 - 256)
-    # a narrower view centred in a wider frame by padding: 100 px on the left
-    scaled = model_intrinsics(CameraModel('cam', 1600, 900, k, np.zeros(5)), 288, 712)
-    assert scaled[0, 2] == pytest.approx(s * 816.8 - 0.5 + 100)
-
-
 # ----------------------------------------------------------------------------------------------
 # NAVSIM export on a tiny OpenScene log
 # ----------------------------------------------------------------------------------------------
@@ -399,7 +378,7 @@ def test_openscene_bag_exports_navsim_trajectories(tmp_path):
     code = main([str(bag), '--params-file', str(ROOT / 'config' / 'openscene.yaml'), '--out',
                  str(out), '--results-npz', str(npz), '--no-progress'])
     assert code == 0
-    exported, gt = metrics.read_navsim_trajectories(out / 'trajectory.json')
+    exported, gt = read_navsim_trajectories(out / 'trajectory.json')
     assert sorted(exported) == tokens[:2]           # only frames 0, 1 have 8 future poses
     np.testing.assert_allclose(exported[tokens[1]], gt[tokens[1]], atol=1e-12)
     np.testing.assert_allclose(gt[tokens[0]], futures[stamps[0]], atol=1e-9)
@@ -426,12 +405,12 @@ def write_bag_without_ground_truth(path):
 
 def test_errors_name_the_offending_input(scene_bag, truth, tmp_path, capsys):
     missing = tmp_path / 'no-such-bag'
-    assert main([str(missing), '--params-file', PARAMS, '--out', str(tmp_path / 'o')]) == 1
+    assert main([str(missing), '--params-file', PARAMS, '--out', str(tmp_path / 'o')]) == 2
     err = capsys.readouterr().err
     assert f'{str(missing)!r} does not exist' in err and len(err.strip().splitlines()) == 1
 
     empty = write_bag_without_ground_truth(tmp_path / 'bags' / 'chatter')
-    assert main([str(empty), '--params-file', PARAMS, '--out', str(tmp_path / 'o')]) == 1
+    assert main([str(empty), '--params-file', PARAMS, '--out', str(tmp_path / 'o')]) == 2
     err = capsys.readouterr().err
     assert f'bag {str(empty)!r} has no ground truth' in err
     assert len(err.strip().splitlines()) == 1
@@ -440,19 +419,19 @@ def test_errors_name_the_offending_input(scene_bag, truth, tmp_path, capsys):
     npz = tmp_path / 'partial.npz'
     np.savez(npz, stamp_ns=truth.stamps)
     assert main([str(scene_bag), '--params-file', PARAMS, '--out', str(tmp_path / 'o'),
-                 '--results-npz', str(npz)]) == 1
+                 '--results-npz', str(npz)]) == 2
     assert f"results npz {str(npz)!r} lacks ['camera_stamps_ns'" in capsys.readouterr().err
 
     shifted = oracle(truth, with_points=False)
     shifted['stamp_ns'] = shifted['stamp_ns'] + 3600 * 1_000_000_000
     np.savez(npz, **shifted)
     assert main([str(scene_bag), '--params-file', PARAMS, '--out', str(tmp_path / 'o'),
-                 '--results-npz', str(npz)]) == 1
+                 '--results-npz', str(npz)]) == 2
     assert 'results of another bag?' in capsys.readouterr().err
 
     (tmp_path / 'empty').mkdir()
     assert main([str(tmp_path / 'empty'), '--params-file', PARAMS, '--out',
-                 str(tmp_path / 'o')]) == 1
+                 str(tmp_path / 'o')]) == 2
     assert 'nor a folder of bags' in capsys.readouterr().err
 
 

@@ -22,8 +22,12 @@ import subprocess
 import sys
 import time
 
-from dvgt2_ros.model.config import DVGT2Config, PRESETS
+from dvgt2_ros.benchmarks.common import add_model_arguments, benchmark_parser, print_record
+from dvgt2_ros.cli import run_main, UsageError
+from dvgt2_ros.model.config import DVGT2Config
 import torch
+
+PROG = 'benchmark_checkpoint'
 
 # VmHWM (not ru_maxrss, which survives exec and would report the parent's peak)
 CHILD = """
@@ -71,17 +75,22 @@ def make_checkpoint(path: Path, preset: str) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     """Optionally make the checkpoint, then measure one load in a fresh process."""
-    parser = argparse.ArgumentParser(prog='benchmark_checkpoint',
-                                     description=__doc__.split('\n\n')[0],
-                                     formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    parser = benchmark_parser(PROG, __doc__)
     parser.add_argument('checkpoint', type=Path, nargs='?', help='existing checkpoint')
     parser.add_argument('--make', type=Path, help='write a random checkpoint here first')
-    parser.add_argument('--preset', default='dvgt2', choices=sorted(PRESETS))
+    add_model_arguments(parser, 'dvgt2', config_json=False)
     parser.add_argument('--device', default='cpu')
     args = parser.parse_args(argv)
-    path = args.make or args.checkpoint
-    if path is None:
+    if (args.make or args.checkpoint) is None:
         parser.error('give a checkpoint or --make PATH')
+    return run_main(PROG, lambda: _run(args))
+
+
+def _run(args: argparse.Namespace) -> int:
+    """Make the checkpoint if asked, load it in a child process and print the record."""
+    path = args.make or args.checkpoint
+    if not args.make and not path.is_file():
+        raise UsageError(f'checkpoint {str(path)!r} does not exist (or give --make PATH)')
     record = {'benchmark': 'checkpoint_load', 'preset': args.preset, 'device': args.device}
     if args.make:
         start = time.perf_counter()
@@ -106,7 +115,7 @@ def main(argv: list[str] | None = None) -> int:
           f'{result["peak_rss_kib"] / 2**20:.2f} GiB for a {size / 2**30:.2f} GiB checkpoint '
           f'({record["peak_rss_over_checkpoint"]:.2f}x; the process before loading: '
           f'{result["rss_before_kib"] / 2**20:.2f} GiB)')
-    print(json.dumps(record, separators=(',', ':')))
+    print_record(record)
     return 0
 
 

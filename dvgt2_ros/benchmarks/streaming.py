@@ -8,7 +8,7 @@ Three ways to produce frame t's outputs, same weights:
     batch         recompute frames 0..t with the causal batch forward, read frame t
 Latency: median of --repeats runs of the whole sequence (time.perf_counter around each
 step, CUDA synchronised). Peak memory: one extra accounting pass; on CPU the largest sum of live
-tensor storages created during the step (evaluation/memory.py) plus the streaming state held
+tensor storages created during the step (benchmarks/memory.py) plus the streaming state held
 before it, on CUDA torch.cuda.max_memory_allocated minus the weights. Cache bytes: the stream's
 state after the step (K/V cache, ego window, batch-mode history). The last line of the output
 is one JSON object: per mode, per-frame lists latency_ms, peak_bytes, cache_bytes (+ flops).
@@ -19,19 +19,21 @@ is one JSON object: per mode, per-frame lists latency_ms, peak_bytes, cache_byte
 from __future__ import annotations
 
 import argparse
-import json
 import platform
 import statistics
 import sys
 import time
 
-from dvgt2_ros.evaluation.memory import PeakMemoryTracker
-from dvgt2_ros.model.config import config_from_official, DVGT2Config, PRESETS
+from dvgt2_ros.benchmarks.common import add_model_arguments, benchmark_parser, model_config
+from dvgt2_ros.benchmarks.common import print_record
+from dvgt2_ros.benchmarks.memory import PeakMemoryTracker
+from dvgt2_ros.cli import run_main, UsageError
 from dvgt2_ros.model.cost import estimate_frame_flops
 from dvgt2_ros.model.stream import DVGT2Stream, Frame, MODES, StreamOptions
 from dvgt2_ros.model.weights import load_model
 import torch
 
+PROG = 'benchmark_streaming'
 CHECKPOINTS = (16, 32, 64, 128)
 
 
@@ -132,10 +134,8 @@ def plot(results: dict, path: str, title: str) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     """Command line."""
-    parser = argparse.ArgumentParser(prog='benchmark_streaming', description=__doc__.split(
-        '\n\n')[0], formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    parser.add_argument('--preset', default='tiny', choices=sorted(PRESETS))
-    parser.add_argument('--config-json', help='official constructor arguments instead of a preset')
+    parser = benchmark_parser(PROG, __doc__)
+    add_model_arguments(parser, 'tiny')
     parser.add_argument('--frames', type=int, default=128, help='frames T per mode')
     parser.add_argument('--views', type=int, default=6)
     parser.add_argument('--height', type=int, default=128)
@@ -161,16 +161,18 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     """Run the benchmark; print a summary and, last, one JSON line."""
     args = build_parser().parse_args(argv)
+    return run_main(PROG, lambda: _run(args))
+
+
+def _run(args: argparse.Namespace) -> int:
+    """Measure every requested mode and print the record."""
     modes = [m for m in args.modes.split(',') if m]
     unknown = sorted(set(modes) - set(MODES))
     if unknown:
-        print(f'benchmark_streaming: unknown modes {unknown}; choose from {MODES}',
-              file=sys.stderr)
-        return 2
+        raise UsageError(f'unknown modes {unknown}; choose from {MODES}')
     if args.threads:
         torch.set_num_threads(args.threads)
-    config = (config_from_official(args.config_json) if args.config_json
-              else DVGT2Config.preset(args.preset))
+    config = model_config(args)
     model = load_model(config, device=args.device)
     generator = torch.Generator().manual_seed(0)
     clip = torch.rand(8, args.views, 3, args.height, args.width, generator=generator)
@@ -201,11 +203,7 @@ def main(argv: list[str] | None = None) -> int:
               'height': args.height, 'width': args.width, 'W': args.window,
               'dtype': args.dtype, 'repeats': args.repeats, 'machine': machine,
               'ratio_window_over_full_history': summary, **results}
-    line = json.dumps(record, separators=(',', ':'))
-    if args.json_out:
-        with open(args.json_out, 'w') as f:
-            f.write(line + '\n')
-    print(line)
+    print_record(record, args.json_out)
     return 0
 
 

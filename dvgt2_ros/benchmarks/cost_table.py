@@ -11,29 +11,33 @@ torch's FlopCounterMode in the tests). Prints tables and, last, one JSON line.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 
-from dvgt2_ros.model.config import config_from_official, DVGT2Config, PRESETS
+from dvgt2_ros.benchmarks.common import add_model_arguments, benchmark_parser, model_config
+from dvgt2_ros.benchmarks.common import print_record
+from dvgt2_ros.cli import run_main
 from dvgt2_ros.model.cost import estimate_frame_flops, kv_cache_bytes
 import torch
 
+PROG = 'cost_table'
 FRAMES = (1, 4, 16, 32, 64, 128)
 
 
 def main(argv: list[str] | None = None) -> int:
     """Print the cost tables and one JSON line."""
-    parser = argparse.ArgumentParser(prog='cost_table', description=__doc__.split('\n\n')[0],
-                                     formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    parser.add_argument('--preset', default='dvgt2', choices=sorted(PRESETS))
-    parser.add_argument('--config-json', help='official constructor arguments instead')
+    parser = benchmark_parser(PROG, __doc__)
+    add_model_arguments(parser, 'dvgt2')
     parser.add_argument('--height', type=int, default=288)
     parser.add_argument('--width', type=int, default=512)
     parser.add_argument('--views', default='6,8')
     parser.add_argument('--windows', default='1,2,3,4,5,6,7,8')
     args = parser.parse_args(argv)
-    config = (config_from_official(args.config_json) if args.config_json
-              else DVGT2Config.preset(args.preset))
+    return run_main(PROG, lambda: _run(args))
+
+
+def _run(args: argparse.Namespace) -> int:
+    """Print the tables of every view count and the record."""
+    config = model_config(args)
     record = {'benchmark': 'analytic_cost', 'preset': config.name, 'height': args.height,
               'width': args.width, 'cache_dtype': 'bfloat16', 'views': {}}
     for views in (int(v) for v in args.views.split(',')):
@@ -68,7 +72,7 @@ def main(argv: list[str] | None = None) -> int:
                   f'{cache / 1e6:.0f}')
         record['views'][str(views)] = {'kv_cache_bytes_per_frame': per_frame,
                                        'windows': windows, 'growth': growth}
-    print(json.dumps(record, separators=(',', ':')))
+    print_record(record)
     return 0
 
 

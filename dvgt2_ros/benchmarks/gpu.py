@@ -18,20 +18,23 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import platform
 import re
 import statistics
 import sys
 import time
 
+from dvgt2_ros.benchmarks.common import add_model_arguments, benchmark_parser, print_record
+from dvgt2_ros.cli import run_main, UsageError
 from dvgt2_ros.model.cache import EgoTokenWindow, FrameRingCache, GrowingKVCache, StreamState
-from dvgt2_ros.model.config import DVGT2Config, PRESETS
+from dvgt2_ros.model.config import DVGT2Config
 from dvgt2_ros.model.cost import estimate_frame_flops
 from dvgt2_ros.model.dvgt2 import DVGT2
 from dvgt2_ros.model.encoder import DINOv3Encoder
 from dvgt2_ros.model.heads import TrajectoryPoseDecoder
 import torch
+
+PROG = 'benchmark_gpu'
 
 #: Dense bf16 tensor peak FLOP/s by device-name substring (vendor data sheets).
 PEAK_BF16 = {'H200': 989e12, 'H100 PCIe': 756e12, 'H100': 989e12, 'A100': 312e12,
@@ -114,9 +117,8 @@ def run_stream(model, state, images, frames, args, flops_of, budget_s=None):
 
 def main(argv: list[str] | None = None) -> int:
     """Run the GPU benchmark; print a summary and one JSON line."""
-    parser = argparse.ArgumentParser(prog='benchmark_gpu', description=__doc__.split('\n\n')[0],
-                                     formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    parser.add_argument('--preset', default='dvgt2', choices=sorted(PRESETS))
+    parser = benchmark_parser(PROG, __doc__)
+    add_model_arguments(parser, 'dvgt2', config_json=False)
     parser.add_argument('--device', default='cuda')
     parser.add_argument('--views', type=int, default=8)
     parser.add_argument('--height', type=int, default=288)
@@ -131,11 +133,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--full-budget', type=float, default=120.0,
                         help='seconds for the full-history sweep')
     args = parser.parse_args(argv)
+    return run_main(PROG, lambda: _run(args))
+
+
+def _run(args: argparse.Namespace) -> int:
+    """Measure the window and full-history regimes and print the record."""
     device = torch.device(args.device)
     if device.type == 'cuda' and not torch.cuda.is_available():
-        print('benchmark_gpu: no CUDA device here (use --device cpu --preset tiny to smoke-test)',
-              file=sys.stderr)
-        return 2
+        raise UsageError('no CUDA device here (use --device cpu --preset tiny to smoke-test)')
     name = (torch.cuda.get_device_name(device) if device.type == 'cuda'
             else platform.processor() or platform.machine())
     config = DVGT2Config.preset(args.preset)
@@ -204,7 +209,7 @@ def main(argv: list[str] | None = None) -> int:
               'window': {**steady, 'median_ms': round(median_ms, 3), 'mfu': round(mfu, 4),
                          'cache_bytes': kv.nbytes, 'cache_dtype': str(kv.keys.dtype)},
               'full_history': full, **check}
-    print(json.dumps(record, separators=(',', ':')))
+    print_record(record)
     return 0
 
 

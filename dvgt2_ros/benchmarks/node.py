@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import argparse
 import io
-import json
 import os
 import statistics
 import sys
@@ -24,6 +23,8 @@ import threading
 import time
 import types
 
+from dvgt2_ros.benchmarks.common import benchmark_parser, print_record
+from dvgt2_ros.cli import run_main
 from dvgt2_ros.model.config import DVGT2Config
 from dvgt2_ros.model.preprocess import padded_uint8, to_model_tensor
 from dvgt2_ros.model.stream import FrameResult, StreamOptions
@@ -35,6 +36,7 @@ import numpy as np
 from PIL import Image
 import torch
 
+PROG = 'benchmark_node'
 RIGS = {'nuscenes_6x1600x900': (6, 1600, 900), 'nuplan_8x1920x1080': (8, 1920, 1080)}
 MODEL_HW = (288, 512)
 
@@ -169,12 +171,16 @@ def make_publisher():
 
 def main(argv: list[str] | None = None) -> int:
     """Run the benchmark; print a table and one JSON line."""
-    parser = argparse.ArgumentParser(prog='benchmark_node', description=__doc__.split('\n\n')[0],
-                                     formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    parser = benchmark_parser(PROG, __doc__)
     parser.add_argument('--repeats', type=int, default=10)
     parser.add_argument('--backends', default='pil,torch')
     parser.add_argument('--no-publish', action='store_true', help='skip the rclpy stage')
     args = parser.parse_args(argv)
+    return run_main(PROG, lambda: _run(args))
+
+
+def _run(args: argparse.Namespace) -> int:
+    """Time every rig and backend and print the record."""
     torch.set_num_threads(max(1, os.cpu_count() or 1))
     publish, close, received = (None, None, []) if args.no_publish else make_publisher()
     results = {}
@@ -191,7 +197,7 @@ def main(argv: list[str] | None = None) -> int:
             close()
     record = {'benchmark': 'node_overhead', 'cpu_count': os.cpu_count(), 'unit': 'ms per frame',
               'goal_ms_6_cameras': 60, 'messages_received': len(received), **results}
-    print(json.dumps(record, separators=(',', ':')))
+    print_record(record)
     return 0
 
 

@@ -1,0 +1,409 @@
+# Copyright 2026 The dvgt2_ros Authors
+# SPDX-License-Identifier: Apache-2.0
+"""The ground truth a converted bag carries, read for scoring (and nothing else of the bag).
+
+Topic names are those of :mod:`dvgt2_ros.bag.topics`: ``/tf`` map -> base_link (the GT ego
+poses), ``/tf_static``, ``/ground_truth/ego_future``, ``/ground_truth/boxes``,
+``/lidar_top/points``, ``/dataset/frame`` and the cameras' CameraInfo. :class:`GroundTruth` joins
+a frame's stamp to the nearest message of each kind within the tolerances below; the converters
+write a pose at every image and sweep stamp, so nothing is interpolated. :func:`model_intrinsics`
+carries a CameraInfo's K onto the model's input image.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+from typing import Optional
+
+from dvgt2_ros.bag import topics as bag_topics
+from dvgt2_ros.bag.errors import BagError
+from dvgt2_ros.bag.typestore import typestore
+from dvgt2_ros.evaluation.errors import EvaluationError
+from dvgt2_ros.geometry import invert_transform, matrix_yaw, NS_PER_S, ns_to_s, stamp_to_ns
+from dvgt2_ros.geometry import transform_matrix, transform_points
+from dvgt2_ros.model.preprocess import TARGET_SIZE, target_size
+import numpy as np
+from rosbags.highlevel import AnyReader, AnyReaderError
+
+MATCH_S = 0.25
+"""Largest distance (s) between a frame's stamp and the GT key frame (future path, boxes,
+dataset frame) it is joined to."""
+POSE_TOLERANCE_S = 0.1
+"""Largest distance (s) between a stamp and the nearest ``/tf`` map -> base_link pose used for
+it (no interpolation: the converters write a pose at every image and sweep stamp)."""
+LIDAR_MATCH_S = 0.1
+"""Largest distance (s) between a frame's stamp and the LiDAR sweep scored against it."""
+VEHICLE_PREFIX = 'vehicle.'
+"""Namespace prefix of the GT boxes that count for the collision rate."""
+
+
+def _matrix(translation, rotation) -> np.ndarray:
+    """Return the 4x4 transform of a ROS translation (Vector3 / Point) and quaternion."""
+    return transform_matrix([translation.x, translation.y, translation.z],
+                            [rotation.w, rotation.x, rotation.y, rotation.z])
+
+
+def _frame(frame_id: str) -> str:
+    """Return a tf frame id without a leading slash."""
+    return frame_id[1:] if frame_id.startswith('/') else frame_id
+
+
+def camera_info_topic_of(image_topic: str) -> str:
+    """Return the CameraInfo topic beside an image topic (the image_transport convention).
+
+    Args:
+        image_topic: e.g. ``'/cam_front/image_rect/compressed'`` or ``'/cam/image_raw'``.
+
+    Returns:
+        e.g. ``'/cam_front/camera_info'``.
+    """
+    base = image_topic[:-len('/compressed')] if image_topic.endswith('/compressed') else (
+        image_topic)
+    namespace = base.rsplit('/', 1)[0]
+    return f'{namespace}/camera_info'
+
+
+@dataclasses.dataclass
+class CameraModel:
+    """One CameraInfo: optical frame, image size (pixels), K ``[3, 3]`` and D."""
+
+    frame_id: str
+    width: int
+    height: int
+    k: np.ndarray
+    d: np.ndarray
+
+
+@dataclasses.dataclass
+class FuturePath:
+    """One ``/ground_truth/ego_future`` message.
+
+    Attributes:
+        stamp_ns: the key frame's stamp.
+        stamps_ns: ``[S]`` stamps of the future poses.
+        xyz: ``[S, 3]`` future positions in the key frame's base_link, metres.
+        yaw: ``[S]`` future headings in that frame, radians.
+    """
+
+    stamp_ns: int
+    stamps_ns: np.ndarray
+    xyz: np.ndarray
+    yaw: np.ndarray
+
+
+@dataclasses.dataclass
+class Boxes:
+    """The GT vehicle boxes of one key frame in the map frame.
+
+    Attributes:
+        centres: ``[K, 3]`` box centres, metres.
+        rotations: ``[K, 3, 3]`` box orientations (map <- box).
+        sizes: ``[K, 2]`` length (along the box x axis) and width, metres.
+    """
+
+    centres: np.ndarray
+    rotations: np.ndarray
+    sizes: np.ndarray
+
+    def in_frame(self, transform: np.ndarray) -> np.ndarray:
+        """Return the boxes as ``[K, 5]`` ``(x, y, yaw, length, width)`` in another frame.
+
+        Args:
+            transform: ``[4, 4]`` map -> target frame (``T_{target<-map}``).
+
+        Returns:
+            ``[K, 5]`` float64 BEV boxes.
+        """
+        centres = transform_points(self.centres, transform)
+        yaw = matrix_yaw(transform[:3, :3] @ self.rotations)
+        return np.column_stack([centres[:, :2], yaw, self.sizes]).reshape(-1, 5)
+
+
+@dataclasses.dataclass
+class Sweep:
+    """One LiDAR sweep: stamp, frame id and ``[N, 3]`` points in that frame, metres."""
+
+    stamp_ns: int
+    frame_id: str
+    points: np.ndarray
+
+
+def _nearest(stamps: np.ndarray, stamp_ns: int, tolerance_s: Optional[float]) -> Optional[int]:
+    """Return the index of the stamp nearest to ``stamp_ns`` (None if none within tolerance)."""
+    if stamps.size == 0:
+        return None
+    j = int(np.searchsorted(stamps, stamp_ns))
+    best = min((i for i in (j - 1, j) if 0 <= i < stamps.size),
+               key=lambda i: abs(int(stamps[i]) - int(stamp_ns)))
+    if tolerance_s is not None and abs(int(stamps[best]) - int(stamp_ns)) > tolerance_s * NS_PER_S:
+        return None
+    return best
+
+
+def _cloud_xyz(msg, where: str) -> np.ndarray:
+    """Return the finite x, y, z of a PointCloud2 as float64 ``[N, 3]``."""
+    codes = {7: 'f4', 8: 'f8'}
+    fields = {f.name: f for f in msg.fields}
+    missing = [name for name in 'xyz' if name not in fields]
+    if missing:
+        raise EvaluationError(f'{where}: PointCloud2 has no field {missing!r}')
+    bad = [name for name in 'xyz' if fields[name].datatype not in codes]
+    if bad:
+        raise EvaluationError(f'{where}: PointCloud2 field {bad[0]!r} is not float32/float64 '
+                              f'(datatype {fields[bad[0]].datatype!r})')
+    order = '>' if msg.is_bigendian else '<'
+    dtype = np.dtype({'names': list('xyz'),
+                      'formats': [order + codes[fields[n].datatype] for n in 'xyz'],
+                      'offsets': [fields[n].offset for n in 'xyz'],
+                      'itemsize': int(msg.point_step)})
+    data = np.asarray(msg.data, dtype=np.uint8).reshape(-1)
+    rows = []
+    for row in range(int(msg.height)):
+        start = row * int(msg.row_step)
+        chunk = data[start:start + int(msg.width) * int(msg.point_step)]
+        if chunk.size < int(msg.width) * int(msg.point_step):
+            raise EvaluationError(f'{where}: PointCloud2 data holds {data.size} bytes, too few '
+                                  f'for {msg.height} x {msg.width} points')
+        rows.append(np.frombuffer(chunk.tobytes(), dtype=dtype))
+    cloud = np.concatenate(rows) if rows else np.zeros(0, dtype)
+    xyz = np.stack([cloud[n].astype(np.float64) for n in 'xyz'], axis=-1).reshape(-1, 3)
+    return xyz[np.all(np.isfinite(xyz), axis=1)]
+
+
+class GroundTruth:
+    """Everything a converted bag holds for scoring (see :func:`read_ground_truth`).
+
+    Args:
+        bag: the bag path (for messages).
+    """
+
+    def __init__(self, bag: Path):
+        self.bag = Path(bag)
+        self.static: dict[str, tuple[str, np.ndarray]] = {}
+        self.ego_stamps = np.zeros(0, np.int64)
+        self.ego_poses = np.zeros((0, 4, 4))
+        self.futures: list[FuturePath] = []
+        self.future_stamps = np.zeros(0, np.int64)
+        self.boxes: list[Boxes] = []
+        self.box_stamps = np.zeros(0, np.int64)
+        self.has_boxes = False
+        self.sweeps: list[Sweep] = []
+        self.sweep_stamps = np.zeros(0, np.int64)
+        self.cameras: dict[str, tuple[np.ndarray, list[CameraModel]]] = {}
+        self.frames: list[dict] = []
+        self.frame_stamps = np.zeros(0, np.int64)
+
+    @property
+    def has_any(self) -> bool:
+        """Whether the bag holds any ground truth (future, ego poses or LiDAR)."""
+        return bool(self.futures or self.ego_stamps.size or self.sweeps)
+
+    @property
+    def dataset(self) -> str:
+        """The ``dataset`` of ``/dataset/frame`` ('nuscenes', 'openscene' or '')."""
+        return str(self.frames[0].get('dataset', '')) if self.frames else ''
+
+    def ego_pose(self, stamp_ns: int) -> Optional[np.ndarray]:
+        """Return ``T_{map<-base_link}`` nearest to ``stamp_ns`` (within POSE_TOLERANCE_S)."""
+        i = _nearest(self.ego_stamps, stamp_ns, POSE_TOLERANCE_S)
+        return None if i is None else self.ego_poses[i]
+
+    def future(self, stamp_ns: int) -> Optional[FuturePath]:
+        """Return the GT future of the key frame nearest to ``stamp_ns`` within :data:`MATCH_S`."""
+        i = _nearest(self.future_stamps, stamp_ns, MATCH_S)
+        return None if i is None else self.futures[i]
+
+    def vehicle_boxes(self, stamp_ns: int) -> Optional[Boxes]:
+        """Return the vehicle boxes of the key frame nearest to ``stamp_ns`` (within MATCH_S)."""
+        i = _nearest(self.box_stamps, stamp_ns, MATCH_S)
+        return None if i is None else self.boxes[i]
+
+    def sweep(self, stamp_ns: int) -> Optional[Sweep]:
+        """Return the LiDAR sweep nearest to ``stamp_ns`` within :data:`LIDAR_MATCH_S`."""
+        i = _nearest(self.sweep_stamps, stamp_ns, LIDAR_MATCH_S)
+        return None if i is None else self.sweeps[i]
+
+    def camera(self, topic: str, stamp_ns: int) -> Optional[CameraModel]:
+        """Return the CameraInfo of ``topic`` nearest to ``stamp_ns`` (None without any)."""
+        stamps, models = self.cameras.get(topic, (np.zeros(0, np.int64), []))
+        i = _nearest(stamps, stamp_ns, None)
+        return None if i is None else models[i]
+
+    def frame_info(self, stamp_ns: int) -> dict:
+        """Return the ``/dataset/frame`` JSON nearest to ``stamp_ns`` (within MATCH_S) or {}."""
+        i = _nearest(self.frame_stamps, stamp_ns, MATCH_S)
+        return {} if i is None else self.frames[i]
+
+    def static_transform(self, target: str, source: str) -> np.ndarray:
+        """Return ``T_{target<-source}`` from the ``/tf_static`` tree.
+
+        Args:
+            target: frame id the result maps into.
+            source: frame id the result maps from.
+
+        Returns:
+            ``[4, 4]`` transform.
+
+        Raises:
+            EvaluationError: the two frames are not connected in ``/tf_static``.
+        """
+        def to_root(frame):
+            transform = np.eye(4)
+            for _ in range(len(self.static) + 1):
+                if frame not in self.static:
+                    return frame, transform
+                parent, parent_child = self.static[frame]
+                transform = parent_child @ transform
+                frame = parent
+            raise EvaluationError(f'{str(self.bag)!r}: /tf_static has a cycle through '
+                                  f'{frame!r}')
+
+        root_s, root_source = to_root(_frame(source))
+        root_t, root_target = to_root(_frame(target))
+        if root_s != root_t:
+            raise EvaluationError(f'{str(self.bag)!r}: /tf_static connects no {target!r} to '
+                                  f'{source!r} (known frames: {sorted(self.static)!r})')
+        return invert_transform(root_target) @ root_source
+
+
+def read_ground_truth(bag: Path, camera_topics) -> GroundTruth:
+    """Read the ground truth of a converted bag (nothing else).
+
+    Args:
+        bag: bag folder (or .mcap / .db3 file).
+        camera_topics: image topics in the model's view order; their CameraInfo topics are
+            read (see :func:`camera_info_topic_of`).
+
+    Returns:
+        The :class:`GroundTruth`.
+
+    Raises:
+        EvaluationError: the bag does not exist or cannot be read, a message is malformed, or
+            the bag holds no ground truth at all (no ego future, no /tf ego pose, no LiDAR).
+    """
+    bag = Path(bag)
+    if not bag.exists():
+        raise EvaluationError(f'bag {str(bag)!r} does not exist')
+    gt = GroundTruth(bag)
+    info_topics = {camera_info_topic_of(t): t for t in camera_topics}
+    wanted = {bag_topics.TF, bag_topics.TF_STATIC, bag_topics.GT_EGO_FUTURE,
+              bag_topics.GT_BOXES, bag_topics.LIDAR_POINTS, bag_topics.DATASET_FRAME,
+              *info_topics}
+    marker_cls = typestore().types['visualization_msgs/msg/Marker']
+    ego, futures, boxes, sweeps, frames = [], [], [], [], []
+    cameras: dict[str, list] = {}
+    try:
+        with AnyReader([bag], default_typestore=typestore()) as reader:
+            connections = [c for c in reader.connections if c.topic in wanted]
+            gt.has_boxes = any(c.topic == bag_topics.GT_BOXES for c in connections)
+            # an empty list would make rosbags read every connection
+            messages = reader.messages(connections=connections) if connections else ()
+            for connection, log_ns, raw in messages:
+                topic = connection.topic
+                msg = reader.deserialize(raw, connection.msgtype)
+                where = f'{str(bag)!r} {topic} at {ns_to_s(log_ns):.3f} s'
+                if topic in (bag_topics.TF, bag_topics.TF_STATIC):
+                    for tf in msg.transforms:
+                        parent, child = _frame(tf.header.frame_id), _frame(tf.child_frame_id)
+                        matrix = _matrix(tf.transform.translation, tf.transform.rotation)
+                        if topic == bag_topics.TF_STATIC:
+                            gt.static[child] = (parent, matrix)
+                        elif (parent, child) == (bag_topics.MAP_FRAME, bag_topics.BASE_FRAME):
+                            ego.append((stamp_to_ns(tf.header.stamp), matrix))
+                elif topic == bag_topics.GT_EGO_FUTURE:
+                    poses = [_matrix(p.pose.position, p.pose.orientation) for p in msg.poses]
+                    poses = np.stack(poses) if poses else np.zeros((0, 4, 4))
+                    futures.append(FuturePath(
+                        stamp_ns=stamp_to_ns(msg.header.stamp),
+                        stamps_ns=np.array([stamp_to_ns(p.header.stamp) for p in msg.poses],
+                                           dtype=np.int64),
+                        xyz=poses[:, :3, 3], yaw=matrix_yaw(poses[:, :3, :3])))
+                elif topic == bag_topics.GT_BOXES:
+                    cubes = [m for m in msg.markers if m.action == marker_cls.ADD
+                             and m.type == marker_cls.CUBE and m.ns.startswith(VEHICLE_PREFIX)]
+                    matrices = [_matrix(m.pose.position, m.pose.orientation) for m in cubes]
+                    matrices = np.stack(matrices) if matrices else np.zeros((0, 4, 4))
+                    stamp = (stamp_to_ns(msg.markers[0].header.stamp) if msg.markers
+                             else log_ns)
+                    boxes.append((stamp, Boxes(
+                        centres=matrices[:, :3, 3], rotations=matrices[:, :3, :3],
+                        sizes=np.array([[m.scale.x, m.scale.y] for m in cubes]).reshape(-1, 2))))
+                elif topic == bag_topics.LIDAR_POINTS:
+                    sweeps.append(Sweep(stamp_to_ns(msg.header.stamp),
+                                        _frame(msg.header.frame_id), _cloud_xyz(msg, where)))
+                elif topic == bag_topics.DATASET_FRAME:
+                    try:
+                        info = json.loads(msg.data)
+                    except ValueError as exc:
+                        raise EvaluationError(f'{where}: not JSON: {exc}') from None
+                    frames.append((log_ns, info if isinstance(info, dict) else {}))
+                elif topic in info_topics:
+                    k = np.asarray(msg.k, dtype=np.float64).reshape(3, 3)
+                    model = CameraModel(_frame(msg.header.frame_id), int(msg.width),
+                                        int(msg.height), k, np.asarray(msg.d, np.float64))
+                    cameras.setdefault(info_topics[topic], []).append(
+                        (stamp_to_ns(msg.header.stamp), model))
+    except (AnyReaderError, OSError, BagError) as exc:
+        raise EvaluationError(f'cannot read bag {str(bag)!r}: {exc}') from None
+    except (KeyError, AttributeError, ValueError) as exc:
+        raise EvaluationError(f'{str(bag)!r}: malformed ground-truth message: {exc!r}') from None
+    ego.sort(key=lambda item: item[0])
+    if ego:
+        gt.ego_stamps = np.array([s for s, _ in ego], dtype=np.int64)
+        gt.ego_poses = np.stack([m for _, m in ego])
+    gt.futures = sorted(futures, key=lambda f: f.stamp_ns)
+    gt.future_stamps = np.array([f.stamp_ns for f in gt.futures], dtype=np.int64)
+    boxes.sort(key=lambda item: item[0])
+    gt.boxes = [b for _, b in boxes]
+    gt.box_stamps = np.array([s for s, _ in boxes], dtype=np.int64)
+    gt.sweeps = sorted(sweeps, key=lambda s: s.stamp_ns)
+    gt.sweep_stamps = np.array([s.stamp_ns for s in gt.sweeps], dtype=np.int64)
+    for topic, items in cameras.items():
+        items.sort(key=lambda item: item[0])
+        gt.cameras[topic] = (np.array([s for s, _ in items], dtype=np.int64),
+                             [m for _, m in items])
+    frames.sort(key=lambda item: item[0])
+    gt.frames = [f for _, f in frames]
+    gt.frame_stamps = np.array([s for s, _ in frames], dtype=np.int64)
+    if not gt.has_any:
+        raise EvaluationError(
+            f'bag {str(bag)!r} has no ground truth: none of {bag_topics.GT_EGO_FUTURE}, '
+            f'{bag_topics.TF} ({bag_topics.MAP_FRAME} -> {bag_topics.BASE_FRAME}) or '
+            f'{bag_topics.LIDAR_POINTS} (convert it with nuscenes_to_bag --lidar or '
+            'openscene_to_bag)')
+    return gt
+
+
+def model_intrinsics(camera: CameraModel, height: int, width: int) -> np.ndarray:
+    """Return the K of the model-input image of a camera.
+
+    The model resizes a ``w x h`` image to ``512 x new_h`` (:func:`target_size`, PIL bicubic,
+    pixel centres aligned: ``u' = s (u + 0.5) - 0.5``), crops the centre 512 rows when taller
+    and centre-pads views of other sizes to the frame's ``height x width`` (floor half on
+    top / left); K follows the same map.
+
+    Args:
+        camera: the CameraInfo of the original image.
+        height: model image height H (the point map's).
+        width: model image width W.
+
+    Returns:
+        ``[3, 3]`` intrinsics of the model image, pixels.
+
+    Raises:
+        EvaluationError: the camera's image size is not positive.
+    """
+    if camera.width <= 0 or camera.height <= 0:
+        raise EvaluationError(f'CameraInfo of {camera.frame_id!r} has image size '
+                              f'{camera.width!r}x{camera.height!r}')
+    new_h, new_w = target_size(camera.height, camera.width)
+    crop_top = (new_h - TARGET_SIZE) // 2 if new_h > TARGET_SIZE else 0
+    kept_h = min(new_h, TARGET_SIZE)
+    pad_top, pad_left = (height - kept_h) // 2, (width - new_w) // 2
+    sx, sy = new_w / camera.width, new_h / camera.height
+    scale = np.array([[sx, 0.0, 0.5 * sx - 0.5 + pad_left],
+                      [0.0, sy, 0.5 * sy - 0.5 - crop_top + pad_top],
+                      [0.0, 0.0, 1.0]])
+    return scale @ camera.k
