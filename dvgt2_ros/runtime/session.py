@@ -16,6 +16,7 @@ from dvgt2_ros.model.weights import load_model
 from dvgt2_ros.runtime.clouds import CloudFilter
 from dvgt2_ros.runtime.errors import RuntimeInputError
 from dvgt2_ros.runtime.pipeline import FramePipeline, PipelineOptions
+from dvgt2_ros.runtime.provenance import provenance
 from dvgt2_ros.runtime.settings import options_for, Settings
 import torch
 
@@ -89,6 +90,11 @@ class Session:
                 f'(loaded in {self.load_seconds:.1f} s), device {self.device}, dtype '
                 f'{self.dtype}, window {self.settings.window}, '
                 f'{len(self.settings.camera_topics)} cameras')
+
+    def provenance(self, producer: str) -> dict:
+        """Return where this session's results come from (see runtime.provenance)."""
+        return provenance(self.settings, self.config, self.device, self.dtype, self.parameters,
+                          producer)
 
     def warm_up(self, views: int | None = None) -> float:
         """Run one frame of grey images (then reset); return its milliseconds."""

@@ -1,0 +1,116 @@
+# Copyright 2026 The dvgt2_ros Authors
+# SPDX-License-Identifier: Apache-2.0
+"""Reading bags: rosbags' AnyReader with every failure of a bad file turned into a BagError.
+
+A folder without metadata.yaml, a garbage or non-YAML metadata.yaml, an empty folder, a
+truncated or partly overwritten .mcap/.db3, a message that does not deserialise: each ends in
+one BagError naming the bag (and the topic), never in rosbags' or the decompressor's own
+exception types. Only rosbags' code runs inside the guarded regions (opening, advancing the
+message iterator, deserialising), so the callers' own bugs are not disguised as bad input.
+
+    with open_bag(path) as reader:
+        for connection, t_ns, raw in read_messages(reader, path, connections):
+            msg = deserialize(reader, raw, connection, path)
+"""
+
+from __future__ import annotations
+
+import contextlib
+from pathlib import Path
+from typing import Iterable, Iterator
+
+from dvgt2_ros.bag.errors import BagError
+from dvgt2_ros.bag.typestore import typestore
+from dvgt2_ros.cli import one_line
+from rosbags.highlevel import AnyReader
+
+
+def _describe(path: Path) -> str | None:
+    """Why `path` cannot be a bag at all, before rosbags is asked (None: it may be one)."""
+    if not path.exists():
+        return 'does not exist'
+    if path.is_dir():
+        if not any(path.iterdir()):
+            return 'is an empty folder, not a rosbag2 bag'
+        if not (path / 'metadata.yaml').is_file():
+            return 'is not a rosbag2 bag folder (it has no metadata.yaml)'
+    return None
+
+
+@contextlib.contextmanager
+def open_bag(path: str | Path) -> Iterator[AnyReader]:
+    """Open one bag (rosbag2 folder, or a single .mcap/.db3/.bag file) for reading.
+
+    Yields:
+        The opened AnyReader (with the shared Jazzy typestore as default).
+
+    Raises:
+        BagError: the path is missing or not a readable bag, naming it and the reason.
+    """
+    path = Path(path)
+    problem = _describe(path)
+    if problem:
+        raise BagError(f'bag {str(path)!r} {problem}')
+    reader = AnyReader([path], default_typestore=typestore())
+    try:
+        reader.open()
+    except Exception as exc:  # noqa: B902 - any failure inside rosbags means a bad file
+        raise BagError(f'cannot read bag {str(path)!r}: {type(exc).__name__}: '
+                       f'{one_line(exc, 200)}') from None
+    try:
+        yield reader
+    finally:
+        with contextlib.suppress(Exception):  # closing a broken file may fail again
+            reader.close()
+
+
+def read_messages(reader: AnyReader, path: str | Path, connections: Iterable | None = None,
+                  **kwargs) -> Iterator[tuple]:
+    """Yield (connection, log time ns, raw CDR bytes) in log order; corrupt data is a BagError.
+
+    Args:
+        reader: an open reader (from open_bag).
+        path: the bag, for the messages.
+        connections: the connections to read (None: all).
+        **kwargs: passed to AnyReader.messages (start, stop).
+    """
+    iterator = reader.messages(connections=list(connections) if connections is not None
+                               else (), **kwargs)
+    count = 0
+    while True:
+        try:
+            item = next(iterator)
+        except StopIteration:
+            return
+        except Exception as exc:  # noqa: B902 - a failure inside rosbags: corrupt data
+            raise BagError(f'bag {str(path)!r} is corrupt after {count} message(s): '
+                           f'{type(exc).__name__}: {one_line(exc, 200)}') from None
+        count += 1
+        yield item
+
+
+def deserialize(reader: AnyReader, raw: bytes, connection, path: str | Path):
+    """Deserialise one message of `connection`; undecodable bytes are a BagError (topic named)."""
+    try:
+        return reader.deserialize(raw, connection.msgtype)
+    except Exception as exc:  # noqa: B902 - a failure inside rosbags: corrupt message
+        raise BagError(f'bag {str(path)!r}: a {connection.msgtype} message on '
+                       f'{connection.topic!r} does not deserialise: {type(exc).__name__}: '
+                       f'{one_line(exc, 200)}') from None
+
+
+def check_topic_types(reader: AnyReader, path: str | Path, expected: dict[str, tuple[str, ...]]
+                      ) -> None:
+    """Check that each topic in `expected` exists with one of the allowed message types.
+
+    Raises:
+        BagError: a topic is missing (the bag's topics are listed) or has another type.
+    """
+    available = {c.topic: c.msgtype for c in reader.connections}
+    missing = [topic for topic in expected if topic not in available]
+    if missing:
+        raise BagError(f'{str(path)!r} has no topic {missing!r}; it has {sorted(available)!r}')
+    for topic, allowed in expected.items():
+        if available[topic] not in allowed:
+            raise BagError(f'{str(path)!r}: topic {topic!r} has type {available[topic]!r}, '
+                           f'expected one of {list(allowed)!r}')

@@ -1,0 +1,104 @@
+# Copyright 2026 The dvgt2_ros Authors
+# SPDX-License-Identifier: Apache-2.0
+"""Where a result came from: the record every results file carries (no ROS).
+
+`provenance(session)` describes the weights (checkpoint path, sha256 of its first MiB and its
+size, or "untrained seeded random weights"), the architecture (preset and config digest), the
+device and dtype, every setting and their digest, the package version and the git revision of
+the code when it runs from a checkout. run_bag writes it into its .npz and its results bag
+(metadata.yaml custom_data), evaluate into metrics.json and summary.md, so a number can always be
+traced to the model that produced it and an untrained model can never pass for a trained one.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import hashlib
+from pathlib import Path
+import subprocess
+from typing import Any, Mapping
+
+import dvgt2_ros
+from dvgt2_ros.json_io import dumps, plain
+from dvgt2_ros.runtime.errors import RuntimeInputError
+
+#: How much of a checkpoint is hashed: enough to tell checkpoints apart, fast for 6.8 GB files.
+HASHED_BYTES = 1 << 20
+#: The key of the record in metadata.yaml custom_data and in the .npz.
+KEY = 'dvgt2_provenance'
+
+
+def checkpoint_fingerprint(path: str | Path) -> dict[str, Any]:
+    """Path, size and sha256 of the first MiB of a checkpoint file.
+
+    Raises:
+        RuntimeInputError: the file cannot be read.
+    """
+    path = Path(path)
+    try:
+        size = path.stat().st_size
+        with path.open('rb') as f:
+            head = f.read(HASHED_BYTES)
+    except OSError as exc:
+        raise RuntimeInputError(f'cannot read checkpoint {str(path)!r}: {exc}') from None
+    return {'path': str(path.resolve()), 'bytes': size,
+            'sha256_first_mib': hashlib.sha256(head).hexdigest()}
+
+
+def digest(value: Any) -> str:
+    """Short, stable sha256 of a JSON-able value (keys sorted; first 16 hex digits)."""
+    return hashlib.sha256(dumps(value, sort_keys=True).encode()).hexdigest()[:16]
+
+
+@functools.lru_cache(maxsize=1)
+def code_revision() -> dict[str, Any]:
+    """Return the package version and, from a git checkout, the commit and the dirty flag."""
+    record: dict[str, Any] = {'package_version': dvgt2_ros.__version__, 'git_revision': None,
+                              'git_dirty': None}
+    where = Path(dvgt2_ros.__file__).resolve().parent
+    try:
+        revision = subprocess.run(['git', '-C', str(where), 'rev-parse', 'HEAD'],
+                                  capture_output=True, text=True, timeout=5)
+        if revision.returncode == 0:
+            record['git_revision'] = revision.stdout.strip()
+            status = subprocess.run(['git', '-C', str(where), 'status', '--porcelain',
+                                     '--untracked-files=no'], capture_output=True, text=True,
+                                    timeout=5)
+            record['git_dirty'] = bool(status.stdout.strip()) if status.returncode == 0 else None
+    except (OSError, subprocess.SubprocessError):
+        pass
+    return record
+
+
+def provenance(settings, config, device: str, dtype: str, parameters: int,
+               producer: str) -> dict[str, Any]:
+    """Describe results computed with these settings and this model.
+
+    Args:
+        settings: runtime.settings.Settings used.
+        config: the model's DVGT2Config.
+        device: resolved torch device.
+        dtype: resolved dtype.
+        parameters: number of model parameters.
+        producer: the program writing the result (e.g. 'run_bag').
+
+    Returns:
+        A JSON-able dict; `untrained` is True exactly when no checkpoint was loaded.
+    """
+    values = plain(dataclasses.asdict(settings))
+    untrained = not settings.checkpoint
+    weights = ({'untrained': True, 'checkpoint': None,
+                'note': f'UNTRAINED: seeded random weights (seed {settings.seed})'}
+               if untrained else
+               {'untrained': False, 'checkpoint': checkpoint_fingerprint(settings.checkpoint)})
+    architecture = plain(dataclasses.asdict(config))
+    return {'producer': producer, **weights, 'preset': config.name,
+            'config_digest': digest(architecture), 'parameters': int(parameters),
+            'device': device, 'dtype': dtype, 'settings': values,
+            'settings_digest': digest(values), **code_revision()}
+
+
+def is_untrained(record: Mapping[str, Any] | None) -> bool:
+    """Whether results with this provenance must be labelled UNTRAINED (unknown counts too)."""
+    return record is None or record.get('untrained') is not False
