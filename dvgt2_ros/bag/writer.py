@@ -16,10 +16,11 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+from io import BytesIO
 import os
 from pathlib import Path
 import shutil
-from typing import Optional, Sequence
+from typing import Mapping, Optional, Sequence
 
 from dvgt2_ros.bag.errors import BagError
 from dvgt2_ros.bag.topics import TF_STATIC
@@ -28,6 +29,7 @@ from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, Qo
 from rosbags.interfaces import QosTime
 from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
 from rosbags.rosbag2 import WriterError
+from rosbags.rosbag2.storage_mcap import Channel, McapWriter, write_channel, write_string
 
 BAG_VERSION = 9
 STORAGES = ('mcap', 'sqlite3')
@@ -38,11 +40,46 @@ _STORAGE_PLUGINS = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3
 LATCHED_TOPICS = (TF_STATIC,)
 
 
-def latched_qos() -> Qos:
-    """Return the offered QoS of a latched topic: reliable, transient local, keep last 1."""
-    zero = QosTime(0, 0)
-    return Qos(QosHistory.KEEP_LAST, 1, QosReliability.RELIABLE, QosDurability.TRANSIENT_LOCAL,
-               zero, zero, QosLiveliness.AUTOMATIC, zero, False)
+#: rmw's "infinite" duration as discovery reports it (RMW_DURATION_INFINITE: 2^63 - 1 ns).
+INFINITE = QosTime(9223372036, 854775807)
+#: The distribution written into metadata.yaml (rosbags writes 'rosbags').
+ROS_DISTRO = 'jazzy'
+
+
+def offered_qos(durability: str = 'volatile', reliability: str = 'reliable') -> Qos:
+    """Return an offered QoS profile in the form `ros2 bag record` stores it in Jazzy.
+
+    History and depth are not part of DDS discovery, so a recording sees them as unknown / 0;
+    deadline, lifespan and lease are the rmw's infinite. `ros2 bag play` replays with the
+    recorded reliability and durability (transient local for latched topics such as /tf_static).
+
+    Args:
+        durability: 'volatile' or 'transient_local'.
+        reliability: 'reliable' or 'best_effort'.
+    """
+    return Qos(QosHistory.UNKNOWN, 0, QosReliability[reliability.upper()],
+               QosDurability[durability.upper()], INFINITE, INFINITE, QosLiveliness.AUTOMATIC,
+               INFINITE, False)
+
+
+class _JazzyMcapWriter(McapWriter):
+    """rosbags' MCAP storage with rosbag2 Jazzy's channel metadata.
+
+    rosbag2's mcap plugin stores two entries per channel, `offered_qos_profiles` and
+    `topic_type_hash` (the RIHS01 hash); rosbags stores only the first.
+    """
+
+    def add_connection(self, connection, offered_qos_profiles: str) -> None:
+        """Add the channel of `connection` with both metadata entries."""
+        metadata = BytesIO()
+        for key, value in (('offered_qos_profiles', offered_qos_profiles),
+                           ('topic_type_hash', connection.digest)):
+            write_string(metadata, key)
+            write_string(metadata, value)
+        self.channels.append(Channel(connection.id, connection.msgtype, connection.topic,
+                                     connection.ext.serialization_format, metadata.getvalue()))
+        self.channel_stats[connection.id] = 0
+        write_channel(self.chunk.bio, self.channels[-1], self.schemas)
 
 
 class BagWriter:
@@ -53,9 +90,11 @@ class BagWriter:
         with BagWriter(out / 'scene-0103', storage='mcap') as bag:
             bag.write('/tf', msg, t_ns)
 
-    Connections are created on first use of a topic (message type from the message itself);
-    topics in ``latched_topics`` get :func:`latched_qos` as offered QoS profile, every other
-    topic none (``ros2 bag play`` then uses its default).
+    Connections are created on first use of a topic (message type from the message itself).
+    Every topic gets an offered QoS profile as a Jazzy recording stores it (:func:`offered_qos`):
+    the one given in ``qos`` for it, transient local for ``latched_topics``, else reliable and
+    volatile. ``metadata.yaml`` says ``ros_distro: jazzy``, carries ``custom_data`` (e.g. the
+    provenance of results) and every MCAP channel the type hash, as rosbag2 writes them.
 
     ``compress='zstd'`` selects rosbag2 STORAGE compression for MCAP (zstd chunks, readable by
     every MCAP reader). The sqlite3 plug-in has no storage-side compression, so there it falls
@@ -66,14 +105,18 @@ class BagWriter:
         storage: 'mcap' (default) or 'sqlite3'.
         compress: 'none' (default) or 'zstd'.
         overwrite: replace an existing bag at ``path`` (only after the new one is complete).
-        latched_topics: topics offered as transient local, depth 1.
+        latched_topics: topics offered as transient local.
+        qos: offered QoS profile per topic (overrides ``latched_topics``).
+        custom_data: string key -> string value pairs for metadata.yaml ``custom_data``.
 
     Raises:
         BagError: on a bad option, an existing bag without ``overwrite``, or a write error.
     """
 
     def __init__(self, path, *, storage: str = 'mcap', compress: str = 'none',
-                 overwrite: bool = False, latched_topics: Sequence[str] = LATCHED_TOPICS):
+                 overwrite: bool = False, latched_topics: Sequence[str] = LATCHED_TOPICS,
+                 qos: Mapping[str, Qos] | None = None,
+                 custom_data: Mapping[str, str] | None = None):
         if storage not in STORAGES:
             raise BagError(f'unknown storage {storage!r}; expected one of {STORAGES}')
         if compress not in COMPRESSIONS:
@@ -85,6 +128,8 @@ class BagWriter:
         self.compress = compress
         self.overwrite = overwrite
         self.latched_topics = frozenset(latched_topics)
+        self.qos = dict(qos or {})
+        self.custom_data = dict(custom_data or {})
         self.staging = self.path.parent / f'.{self.path.name}.partial'
         self.counts: dict[str, int] = {}
         self._writer: Optional[Writer] = None
@@ -113,6 +158,11 @@ class BagWriter:
             self.staging.mkdir()
             writer = Writer(self.staging / self.path.name, version=BAG_VERSION,
                             storage_plugin=_STORAGE_PLUGINS[self.storage])
+            # an instance attribute: only this writer uses the Jazzy channel metadata
+            writer.STORAGE_PLUGINS = {**Writer.STORAGE_PLUGINS,
+                                      StoragePlugin.MCAP: _JazzyMcapWriter}
+            for key, value in self.custom_data.items():
+                writer.set_custom_data(key, value)
             if self.compress == 'zstd':
                 mode = CompressionMode.MESSAGE
                 if self.storage == 'mcap':
@@ -140,6 +190,7 @@ class BagWriter:
         try:
             writer.close()
             built = self.staging / self.path.name
+            _set_ros_distro(built / 'metadata.yaml')
             if self.path.exists():
                 if not self.overwrite:  # appeared while we were writing
                     raise BagError(f'{str(self.path)!r} appeared while writing; not overwriting')
@@ -178,6 +229,13 @@ class BagWriter:
             self.abort()
         return False
 
+    def set_custom_data(self, key: str, value: str) -> None:
+        """Add (or replace) one metadata.yaml custom_data entry before the bag is closed."""
+        if self._writer is None:
+            raise BagError(f'bag {str(self.path)!r} is not open')
+        self.custom_data[key] = value
+        self._writer.set_custom_data(key, value)
+
     # -- writing ------------------------------------------------------------------------------
 
     def add_topic(self, topic: str, msgtype: str):
@@ -200,10 +258,11 @@ class BagWriter:
             if conn.msgtype != msgtype:
                 raise BagError(f'topic {topic!r} has type {conn.msgtype!r}, not {msgtype!r}')
             return conn
-        qos = [latched_qos()] if topic in self.latched_topics else []
+        qos = self.qos.get(topic) or offered_qos(
+            'transient_local' if topic in self.latched_topics else 'volatile')
         try:
             conn = self._writer.add_connection(topic, msgtype, typestore=typestore(),
-                                               offered_qos_profiles=qos)
+                                               offered_qos_profiles=[qos])
         except (KeyError, WriterError) as err:
             raise BagError(f'cannot add topic {topic!r} of type {msgtype!r}: {err}') from err
         self._connections[topic] = conn
@@ -239,6 +298,15 @@ class BagWriter:
         except WriterError as err:
             raise BagError(f'cannot write to {topic!r} in {str(self.path)!r}: {err}') from err
         self.counts[topic] += 1
+
+
+def _set_ros_distro(metadata: Path) -> None:
+    """Write `ros_distro: jazzy` where rosbags writes its own name (the last line it writes)."""
+    text = metadata.read_text(encoding='utf-8')
+    marker = '  ros_distro: rosbags\n'
+    if marker not in text:
+        raise BagError(f'unexpected metadata layout in {str(metadata)!r}: no ros_distro line')
+    metadata.write_text(text.replace(marker, f'  ros_distro: {ROS_DISTRO}\n'), encoding='utf-8')
 
 
 # -- command line -------------------------------------------------------------------------------

@@ -21,6 +21,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from dvgt2_ros.cli import one_line, run_main, Terminated
 from dvgt2_ros.geometry import ns_to_s, stamp_to_ns
 from dvgt2_ros.ros import messages, parameters
+from dvgt2_ros.ros.qos import OUTPUT_QOS
 from dvgt2_ros.runtime import settings as settings_table
 from dvgt2_ros.runtime.errors import RuntimeInputError
 from dvgt2_ros.runtime.images import CompressedImage, RawImage
@@ -37,20 +38,12 @@ from rclpy.exceptions import InvalidTopicNameException, ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import (DurabilityPolicy, HistoryPolicy, qos_profile_sensor_data, QoSProfile,
-                       ReliabilityPolicy)
+from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import CompressedImage as CompressedImageMsg
 from sensor_msgs.msg import Image as ImageMsg
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import UInt8
 from visualization_msgs.msg import MarkerArray
-
-RELIABLE_OUT = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
-                          durability=DurabilityPolicy.VOLATILE,
-                          history=HistoryPolicy.KEEP_LAST, depth=10)
-RELIABLE_CLOUD = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
-                            durability=DurabilityPolicy.VOLATILE,
-                            history=HistoryPolicy.KEEP_LAST, depth=2)
 
 
 #: Diagnostics stay at ERROR (failed frames) or WARN (rejected input) this long (s).
@@ -84,7 +77,7 @@ class Dvgt2Node(Node):
 
         self.slot: LatestSlot = LatestSlot()
         self.publishers_ = {topic: self.create_publisher(
-            kind, topic, RELIABLE_CLOUD if topic == messages.POINTS else RELIABLE_OUT)
+            kind, topic, OUTPUT_QOS[topic])
             for topic, kind in self._output_classes().items()}
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, messages.DIAGNOSTICS, 10)
         self.tf_broadcaster = self._make_tf_broadcaster()

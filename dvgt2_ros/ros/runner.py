@@ -21,23 +21,27 @@ import sys
 
 from dvgt2_ros.bag import topics as bag_topics
 from dvgt2_ros.bag.errors import BagError
-from dvgt2_ros.bag.typestore import typestore
+from dvgt2_ros.bag.reader import check_topic_types, deserialize, open_bag, read_messages
+from dvgt2_ros.bag.typestore import canonical_cdr
 from dvgt2_ros.bag.writer import add_output_arguments, BagWriter
 from dvgt2_ros.cli import run_main
 from dvgt2_ros.geometry import NS_PER_S, ns_to_s, stamp_to_ns
+from dvgt2_ros.json_io import dumps
 from dvgt2_ros.ros import messages
+from dvgt2_ros.ros.qos import as_recorded, OUTPUT_QOS
 from dvgt2_ros.runtime.errors import RuntimeInputError
 from dvgt2_ros.runtime.images import CompressedImage, RawImage
+from dvgt2_ros.runtime.provenance import KEY as PROVENANCE_KEY
 from dvgt2_ros.runtime.session import Session
 from dvgt2_ros.runtime.settings import load_settings, NODE_NAME, Settings
 from dvgt2_ros.runtime.settings import parse_overrides  # noqa: F401 - TODO(lead): evaluate
 import numpy as np
 from rclpy.serialization import serialize_message
-from rosbags.highlevel import AnyReader
 from tqdm import tqdm
 
 #: How far (s) a /dataset/frame stamp may be from a processed set's stamp to be joined to it.
 TOKEN_MATCH_S = 0.25
+IMAGE_TYPES = ('sensor_msgs/msg/Image', 'sensor_msgs/msg/CompressedImage')
 
 
 def output_topic(relative: str, node_name: str = NODE_NAME) -> str:
@@ -72,8 +76,14 @@ class FrameLog:
         for key, value in row.items():
             self.rows.setdefault(key, []).append(value)
 
-    def save(self, path: Path, tokens: list[tuple[int, str]]) -> None:
-        """Write the arrays, with the dataset frame JSON joined by nearest stamp."""
+    def save(self, path: Path, tokens: list[tuple[int, str]], record: dict) -> None:
+        """Write the arrays, the dataset frame JSON joined by nearest stamp, and the provenance.
+
+        Args:
+            path: the file to write (its folder is created).
+            tokens: (log time ns, /dataset/frame JSON) of the bag.
+            record: the provenance (runtime.provenance), stored as a JSON string.
+        """
         arrays = {key: np.asarray(values) for key, values in self.rows.items()}
         stamps = arrays.get('stamp_ns', np.zeros(0, np.int64))
         joined = []
@@ -82,52 +92,92 @@ class FrameLog:
             ok = best is not None and abs(best[0] - stamp) <= TOKEN_MATCH_S * NS_PER_S
             joined.append(best[1] if ok else '')
         arrays['dataset_frame'] = np.asarray(joined, dtype=object).astype(str)
+        arrays[PROVENANCE_KEY] = np.asarray(dumps(record, sort_keys=True))
         path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(path.name + '.partial.npz')
-        np.savez_compressed(tmp, **arrays)
-        tmp.replace(path)
+        with path.open('wb') as f:          # a file object: numpy appends no '.npz' to it
+            np.savez_compressed(f, **arrays)
+
+
+def check_outputs(out: Path | None, npz: Path | None, overwrite: bool) -> None:
+    """Check, before any work, that every output can be written and replaces nothing silently.
+
+    Raises:
+        BagError: an output exists without `overwrite`, is of the wrong kind, or lies under a
+            regular file; the path is named.
+    """
+    if out is None and npz is None:
+        raise BagError('nothing to write: give an output bag (--out) and/or an .npz (--npz)')
+    for path, kind in ((out, 'folder'), (npz, 'file')):
+        if path is None:
+            continue
+        ancestor = path.parent
+        while not ancestor.exists() and ancestor != ancestor.parent:
+            ancestor = ancestor.parent
+        if not ancestor.is_dir():
+            raise BagError(f'cannot write {str(path)!r}: {str(ancestor)!r} is not a folder')
+        if path.exists() and ((kind == 'file') != path.is_file()):
+            raise BagError(f'{str(path)!r} exists and is not a {kind}')
+        if path.exists() and not overwrite:
+            raise BagError(f'{str(path)!r} exists already; pass --overwrite to replace it')
 
 
 def run(bag: Path, settings: Settings, out: Path | None, npz: Path | None = None, *,
         storage: str = 'mcap', compress: str = 'none', overwrite: bool = False,
-        keep_points: bool = False, max_frames: int = 0, progress: bool = True) -> dict:
+        keep_points: bool = False, max_frames: int = 0, progress: bool = True,
+        model=None, producer: str = 'run_bag') -> dict:
     """Run the pipeline over a bag.
+
+    Outputs appear only complete: the bag through BagWriter's staging folder, the .npz through
+    a temporary file renamed after the bag is finished; on any error neither appears.
 
     Args:
         bag: input rosbag2 folder (or .mcap/.db3 file).
         settings: the node settings (camera topics, model, filters, ...).
         out: output bag folder (None: no bag).
         npz: per-frame results file (None: none).
-        storage, compress, overwrite: output bag options.
+        storage, compress, overwrite: output options (`overwrite` also for the .npz).
         keep_points: store pointmaps and confidences in the .npz (large).
         max_frames: stop after this many processed frames (0: all).
         progress: show a progress bar.
+        model: an already loaded DVGT2 for these settings (e.g. a worker's; default: load it).
+        producer: name recorded in the provenance.
 
     Returns:
-        Counts: frames, rejected, resets, messages read.
+        Counts: frames, rejected, resets, messages read, sync drops; and 'provenance'.
 
     Raises:
-        BagError: the bag cannot be read or lacks a camera topic; RuntimeInputError /
-            ModelError for bad settings or checkpoints.
+        BagError: the bag cannot be read, lacks a camera topic or has one of the wrong type,
+            an output cannot be written, or no frame at all could be processed;
+            RuntimeInputError / ModelError for bad settings or checkpoints.
     """
-    ego_topics = {settings.odometry_topic: 'odom', settings.acceleration_topic: 'accel',
-                  settings.command_topic: 'command'}
+    bag, out, npz = Path(bag), out and Path(out), npz and Path(npz)
+    check_outputs(out, npz, overwrite)
+    ego_topics = {settings.odometry_topic: ('odom', 'nav_msgs/msg/Odometry'),
+                  settings.acceleration_topic: ('accel', 'geometry_msgs/msg/AccelStamped'),
+                  settings.command_topic: ('command', 'std_msgs/msg/UInt8')}
     ego_topics.pop('', None)
-    session = Session(settings)
+    session = Session(settings, model=model)
     pipeline = session.pipeline
+    record = session.provenance(producer)
     frames = messages.FrameIds(settings.base_frame, settings.odom_frame)
     log = FrameLog(keep_points) if npz else None
     tokens: list[tuple[int, str]] = []
     counts = {'frames': 0, 'rejected': 0, 'messages': 0}
+    last_rejection = ''
     writer = BagWriter(out, storage=storage, compress=compress, overwrite=overwrite,
-                       latched_topics=()) if out else None
+                       latched_topics=(), qos={output_topic(t): as_recorded(q)
+                                               for t, q in OUTPUT_QOS.items()},
+                       custom_data={PROVENANCE_KEY: dumps(record, sort_keys=True)}
+                       ) if out else None
+    staged_npz = npz.with_name(f'.{npz.name}.partial.npz') if npz else None
     try:
-        with AnyReader([Path(bag)], default_typestore=typestore()) as reader:
-            available = {c.topic: c for c in reader.connections}
-            missing = [t for t in settings.camera_topics if t not in available]
-            if missing:
-                raise BagError(f'{str(bag)!r} has no camera topic {missing!r}; it has '
-                               f'{sorted(available)!r}')
+        with open_bag(bag) as reader:
+            check_topic_types(reader, bag, {t: IMAGE_TYPES for t in settings.camera_topics})
+            present = {c.topic: c.msgtype for c in reader.connections}
+            for topic, (_, msgtype) in ego_topics.items():
+                if topic in present and present[topic] != msgtype:
+                    raise BagError(f'{str(bag)!r}: topic {topic!r} has type '
+                                   f'{present[topic]!r}, expected {msgtype!r}')
             camera_index = {t: i for i, t in enumerate(settings.camera_topics)}
             wanted = [c for c in reader.connections if c.topic in camera_index
                       or c.topic in ego_topics or c.topic == bag_topics.DATASET_FRAME]
@@ -135,17 +185,17 @@ def run(bag: Path, settings: Settings, out: Path | None, npz: Path | None = None
             if writer:
                 writer.start()
             last_ns = None
-            bar = tqdm(total=total, unit='msg', desc=Path(bag).name, disable=not progress)
-            for connection, log_ns, raw in reader.messages(connections=wanted):
+            bar = tqdm(total=total, unit='msg', desc=bag.name, disable=not progress)
+            for connection, log_ns, raw in read_messages(reader, bag, wanted):
                 bar.update()
                 counts['messages'] += 1
-                msg = reader.deserialize(raw, connection.msgtype)
+                msg = deserialize(reader, raw, connection, bag)
                 topic = connection.topic
                 if topic == bag_topics.DATASET_FRAME:
                     tokens.append((log_ns, msg.data))      # JSON; log time = its key frame
                     continue
                 if topic in ego_topics:
-                    feed_ego(pipeline, ego_topics[topic], msg)
+                    feed_ego(pipeline, ego_topics[topic][0], msg)
                     continue
                 stamp = stamp_to_ns(msg.header.stamp)
                 synced = pipeline.add_image(camera_index[topic], stamp,
@@ -156,6 +206,7 @@ def run(bag: Path, settings: Settings, out: Path | None, npz: Path | None = None
                     result = pipeline.process(synced)
                 except RuntimeInputError as exc:
                     counts['rejected'] += 1
+                    last_rejection = str(exc)
                     bar.write(f'run_bag: frame at {ns_to_s(synced.stamp_ns):.3f} s skipped: {exc}')
                     continue
                 if result.reset_reason:
@@ -166,8 +217,10 @@ def run(bag: Path, settings: Settings, out: Path | None, npz: Path | None = None
                 if writer:
                     for relative, message in messages.frame_messages(result, frames,
                                                                      dt).items():
-                        writer.write_raw(output_topic(relative), messages.OUTPUT_TYPES[relative],
-                                         serialize_message(message), result.synced.stamp_ns)
+                        msgtype = messages.OUTPUT_TYPES[relative]
+                        writer.write_raw(output_topic(relative), msgtype,
+                                         canonical_cdr(serialize_message(message), msgtype),
+                                         result.synced.stamp_ns)
                 if log:
                     log.add(result)
                 counts['frames'] += 1
@@ -175,17 +228,27 @@ def run(bag: Path, settings: Settings, out: Path | None, npz: Path | None = None
                 if max_frames and counts['frames'] >= max_frames:
                     break
             bar.close()
+        if not counts['frames']:
+            reason = (f'{counts["rejected"]} rejected, the last: {last_rejection}'
+                      if counts['rejected'] else 'no complete camera set was found')
+            raise BagError(f'no frame of {str(bag)!r} could be processed ({reason}); '
+                           'nothing was written')
+        if log:
+            log.save(staged_npz, tokens, record)
         if writer:
             writer.close()
+        if staged_npz:
+            staged_npz.replace(npz)
     except BaseException:
         if writer:
             writer.abort()
+        if staged_npz:
+            staged_npz.unlink(missing_ok=True)
         raise
     finally:
         session.close()
-    if log:
-        log.save(npz, tokens)
-    counts.update(resets=pipeline.resets, sync_dropped=pipeline.sync.counters.dropped)
+    counts.update(resets=pipeline.resets, sync_dropped=pipeline.sync.counters.dropped,
+                  provenance=record)
     return counts
 
 
@@ -225,9 +288,6 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of `ros2 run dvgt2_ros run_bag`."""
     args = build_parser().parse_args(argv)
-    if not args.out and not args.npz:
-        print('run_bag: nothing to write; give --out and/or --npz', file=sys.stderr)
-        return 2
 
     def body() -> int:
         settings = load_settings(args.params_file, args.param,

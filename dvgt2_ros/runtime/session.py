@@ -59,9 +59,11 @@ class Session:
     Args:
         settings: validated settings (node parameters or the runner's YAML).
         camera_names: names used in messages (default: the camera topics).
+        model: an already loaded model for these settings (a fleet worker loads it once for
+            many bags); None loads it here.
     """
 
-    def __init__(self, settings: Settings, camera_names: list[str] | None = None):
+    def __init__(self, settings: Settings, camera_names: list[str] | None = None, model=None):
         self.settings = settings
         self.untrained = not settings.checkpoint
         if settings.config_json:
@@ -73,8 +75,13 @@ class Session:
         self.device = resolve_device(settings.device)
         self.dtype = resolve_dtype(settings.dtype, self.device)
         start = time.perf_counter()
-        self.model = load_model(config, settings.checkpoint or None, self.device,
-                                seed=settings.seed)
+        if model is None:
+            model = load_model(config, settings.checkpoint or None, self.device,
+                               seed=settings.seed)
+        elif model.config.name != config.name:   # the checkpoint may refine the preset
+            raise RuntimeInputError(f'the given model is a {model.config.name!r} model, the '
+                                    f'settings ask for {config.name!r}')
+        self.model = model
         self.load_seconds = time.perf_counter() - start
         self.config = self.model.config
         self.parameters = sum(p.numel() for p in self.model.parameters())
