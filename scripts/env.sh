@@ -13,4 +13,9 @@ source "$_dvgt2_root/.venv/bin/activate"
 source "$_dvgt2_root/install/setup.bash"
 [[ -n $_dvgt2_nounset ]] && set -u
 export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+# the executables by name, as the README documents them (`ros2 run` resolves the same folder)
+case ":$PATH:" in
+  *":$_dvgt2_root/install/dvgt2_ros/lib/dvgt2_ros:"*) ;;
+  *) export PATH="$_dvgt2_root/install/dvgt2_ros/lib/dvgt2_ros:$PATH" ;;
+esac
 unset ROS_LOCALHOST_ONLY _dvgt2_nounset _dvgt2_root

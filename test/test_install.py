@@ -146,3 +146,21 @@ def test_dvgt2_node_rejects_a_bad_parameter_with_its_value(install_env):
                           text=True, timeout=120)
     assert done.returncode == 2
     assert "'huge'" in done.stderr
+
+
+def test_env_sh_puts_every_executable_on_path_in_a_fresh_shell():
+    """The README says: after `source scripts/env.sh` the executables are callable by name."""
+    if not (INSTALL / 'share' / 'ament_index').is_dir():
+        pytest.fail(f'{INSTALL} is missing: run scripts/setup.sh first')
+    env = {k: v for k, v in os.environ.items() if k in ('HOME', 'LANG', 'TERM', 'USER')}
+    env['PATH'] = '/usr/local/bin:/usr/bin:/bin'
+    script = (f'source {ROOT}/scripts/env.sh && for exe in {" ".join(sorted(EXECUTABLES))}; '
+              'do command -v "$exe" || echo "MISSING $exe"; done && dvgt2_node --help | head -1')
+    done = subprocess.run(['bash', '--noprofile', '--norc', '-c', script], env=env,
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert 'MISSING' not in done.stdout, done.stdout
+    lines = done.stdout.splitlines()
+    for exe in sorted(EXECUTABLES):
+        assert str(INSTALL / 'lib' / 'dvgt2_ros' / exe) in lines, exe
+    assert 'dvgt2_node' in lines[-1]
