@@ -2,8 +2,10 @@
 # SPDX-License-Identifier: Apache-2.0
 """The ring cache, the growing cache and the ego-token window on their own."""
 
-from dvgt2_ros.model import ModelError
-from dvgt2_ros.model.cache import EgoTokenWindow, FrameRingCache, GrowingKVCache
+from dvgt2_ros.model import DVGT2Config, ModelError
+from dvgt2_ros.model.cache import EgoTokenWindow, FrameRingCache, GrowingKVCache, StreamState
+from dvgt2_ros.model.dvgt2 import DIFF_KEYS
+from dvgt2_ros.model.weights import load_model
 import pytest
 import torch
 
@@ -112,3 +114,25 @@ def test_ego_window_returns_time_order():
             range(max(0, n - 2), n + 1))
     window.reset()
     assert window.push(torch.full((2, 4, 9, 6), 7.0)).shape[1] == 1
+
+
+@pytest.mark.parametrize('window', [2, 3])
+def test_ring_and_fifo_give_the_same_model_outputs_in_fp32(window):
+    """The ring's slot order differs from the official-style FIFO's; attention does not care."""
+    model = load_model(DVGT2Config.preset('tiny'), seed=5)
+    frames = torch.rand(7, 1, 2, 3, 32, 48, generator=torch.Generator().manual_seed(2))
+    depth = model.config.aggregator.depth
+    ring = StreamState(FrameRingCache(depth, window), EgoTokenWindow(window))
+    fifo = StreamState(GrowingKVCache(depth, window), EgoTokenWindow(window))
+    worst = 0.0
+    with torch.no_grad():
+        for images in frames:
+            a = model.stream_step(images, ring)
+            b = model.stream_step(images, fifo)
+            for key in ('points', 'points_conf', *DIFF_KEYS):
+                pairs = zip(a[key], b[key]) if isinstance(a[key], list) else [(a[key], b[key])]
+                for x, y in pairs:
+                    worst = max(worst, float((x - y).abs().max()))
+    # after W frames the ring has wrapped (slots out of time order), the FIFO has not
+    assert ring.kv.ordered(0)[0].shape == fifo.kv.ordered(0)[0].shape
+    assert worst < 1e-5, worst

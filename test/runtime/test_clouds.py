@@ -25,14 +25,19 @@ def test_filters_and_contents():
     points[..., 0] = np.arange(16, dtype=np.float32).reshape(4, 4)   # range = column-major index
     points[1, 0, 0] = np.nan
     confidence = np.full((2, 4, 4), 5.0, np.float32)
-    confidence[0, 2, 2] = 1.5
+    confidence[0, 0, 2] = 1.5             # in range (x = 2): only the confidence filter drops it
     colors = np.full((2, 4, 4, 3), 9, np.uint8)
     cloud = build_cloud(points, confidence, colors, CloudFilter(stride=2, min_confidence=2.0,
                                                                 max_range=9.0))
     # stride 2 keeps pixels (0,0), (0,2), (2,0), (2,2) with x = 0, 2, 8, 10 per view
-    # view 0: (2,2) has low confidence, x=10 beyond range; view 1: (0,0) is NaN, x=10 too far
-    assert cloud['x'].tolist() == [0.0, 2.0, 8.0, 2.0, 8.0]
-    assert cloud['view'].tolist() == [0, 0, 0, 1, 1]
+    # view 0: (0,2) has low confidence; (2,2) x=10 beyond range; view 1: (0,0) is NaN, x=10 far
+    assert cloud['x'].tolist() == [0.0, 8.0, 2.0, 8.0]
+    assert cloud['view'].tolist() == [0, 0, 1, 1]
+    # the same pixel passes a lower threshold: it was the confidence, nothing else
+    kept = build_cloud(points, confidence, colors, CloudFilter(stride=2, min_confidence=1.0,
+                                                               max_range=9.0))
+    assert kept['x'].tolist() == [0.0, 2.0, 8.0, 2.0, 8.0]
+    assert kept['confidence'].tolist() == [5.0, 1.5, 5.0, 5.0, 5.0]
     assert set(cloud['rgb'].view(np.uint32).tolist()) == {0x00090909}
     assert cloud.tobytes() == np.frombuffer(cloud.tobytes(), CLOUD_DTYPE).tobytes()
 
