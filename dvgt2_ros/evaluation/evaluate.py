@@ -38,12 +38,11 @@ from dvgt2_ros.cli import EXIT_USAGE, run_main, UsageError
 from dvgt2_ros.evaluation.columns import AUC_THRESHOLD_DEG
 from dvgt2_ros.evaluation.errors import EvaluationError
 from dvgt2_ros.evaluation.ground_truth import read_ground_truth
-from dvgt2_ros.evaluation.report import write_outputs
-from dvgt2_ros.evaluation.results import load_results
+from dvgt2_ros.evaluation.report import describe_model, untrained_note, write_outputs
+from dvgt2_ros.evaluation.results import load_provenance, load_results
 from dvgt2_ros.evaluation.scoring import CLOUD_POINTS, evaluate_scene
-from dvgt2_ros.ros.runner import parse_overrides
 from dvgt2_ros.ros.runner import run as run_bag
-from dvgt2_ros.runtime.settings import load_params_yaml, Settings, settings_from_mapping
+from dvgt2_ros.runtime.settings import load_settings, parse_overrides, Settings
 from tqdm import tqdm
 
 PROG = 'evaluate'
@@ -129,25 +128,17 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _settings(args) -> Settings:
     """Return the node settings of the parameter file with the overrides applied."""
-    values = load_params_yaml(args.params_file)
-    values.update(parse_overrides(args.param))
-    values.pop('use_sim_time', None)
-    return settings_from_mapping(values)
+    return load_settings(args.params_file, args.param,
+                         warn=lambda line: print(f'{PROG}: {line}', file=sys.stderr))
 
 
 def _evaluate(args, settings: Settings, bags: list[Path]) -> int:
     """Run or load the results of every bag, score them and write the outputs."""
     progress = not args.no_progress
     names = _scene_names(bags)
-    untrained = not settings.checkpoint and args.results_npz is None
-    model = {
-        'source': (f'results npz {str(args.results_npz)!r}' if args.results_npz
-                   else 'the node pipeline run offline on each bag (run_bag)'),
-        'results_npz': str(args.results_npz) if args.results_npz else None,
-        'checkpoint': settings.checkpoint or ('untrained' if args.results_npz is None
-                                              else 'not recorded in the results npz'),
-        'untrained': untrained, 'preset': settings.preset, 'device': settings.device,
-    }
+    source = (f'results npz {str(args.results_npz)!r}' if args.results_npz
+              else 'the node pipeline run offline on each bag (run_bag)')
+    records = []
     scenes = []
     with tempfile.TemporaryDirectory(prefix='dvgt2-evaluate-') as tmp:
         for bag, name in tqdm(list(zip(bags, names)), desc='bags', unit='bag',
@@ -155,16 +146,17 @@ def _evaluate(args, settings: Settings, bags: list[Path]) -> int:
             gt = read_ground_truth(bag, settings.camera_topics)
             if args.results_npz is not None:
                 results = load_results(args.results_npz, args.max_frames)
+                records.append(load_provenance(args.results_npz))
             else:
-                if untrained and not scenes:
-                    tqdm.write(f'{PROG}: WARNING: no checkpoint: the tiny model runs with random '
-                               'weights; the numbers are UNTRAINED and mean nothing',
-                               file=sys.stderr)
                 npz = (args.out / f'{name}_results.npz' if args.save_npz
                        else Path(tmp) / f'{name}.npz')
-                run_bag(bag, settings, None, npz, keep_points=True, max_frames=args.max_frames,
-                        progress=progress)
+                records.append(run_bag(bag, settings, None, npz, keep_points=True,
+                                       max_frames=args.max_frames, progress=progress,
+                                       producer=PROG)['provenance'])
                 results = load_results(npz)
+            note = untrained_note(describe_model(source, records))
+            if note and len(records) == 1:
+                tqdm.write(f'{PROG}: WARNING: {note[0]}: {note[1]}', file=sys.stderr)
             try:
                 scene = evaluate_scene(name, results, gt, settings.camera_topics,
                                        depth_type=args.depth_type,
@@ -176,7 +168,8 @@ def _evaluate(args, settings: Settings, bags: list[Path]) -> int:
             tqdm.write(f'{PROG}: {name}: {row["frames"]} frames; L2 avg 3 s '
                        f'{row["l2_avg_3s"]:.3f} m, AUC@{AUC_THRESHOLD_DEG} '
                        f'{row[f"pose_auc{AUC_THRESHOLD_DEG}_pct"]:.1f} %, Abs Rel '
-                       f'{row["depth_abs_rel"]:.3f}' + (' (UNTRAINED)' if untrained else ''))
+                       f'{row["depth_abs_rel"]:.3f}' + (' (UNTRAINED)' if note else ''))
+    model = describe_model(source, records, args.results_npz)
     written = write_outputs(args.out, scenes, model, settings, args.depth_type, progress)
     print(f'{PROG}: {len(scenes)} scene(s) -> {args.out} ({", ".join(sorted(written))})')
     return 0

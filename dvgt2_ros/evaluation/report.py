@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import json
 import math
 from pathlib import Path
 
@@ -23,6 +24,7 @@ from dvgt2_ros.evaluation.metrics.summary import summarise
 from dvgt2_ros.evaluation.plots import plot_depth_error, plot_trajectory
 from dvgt2_ros.evaluation.scoring import MAX_DEPTH_M, PLANNING_STEPS, SceneResult
 from dvgt2_ros.json_io import write_json
+from dvgt2_ros.runtime.provenance import is_untrained
 from dvgt2_ros.runtime.settings import Settings
 from tqdm import tqdm
 
@@ -180,13 +182,49 @@ def write_outputs(out: Path, scenes: list[SceneResult], model: dict, settings: S
     return written
 
 
+def describe_model(source: str, records: list[dict | None], results_npz: Path | None = None
+                   ) -> dict:
+    """Describe the predictions for metrics.json / summary.md from their provenance records.
+
+    Args:
+        source: how the predictions were made (one line).
+        records: the provenance of each scored result (runtime.provenance; None = not recorded).
+        results_npz: the scored results file, when one was given.
+
+    Returns:
+        `untrained` is True unless every record says a checkpoint was loaded: unknown
+        provenance is treated as untrained, so random weights never pass for a trained model.
+    """
+    untrained = not records or any(is_untrained(r) for r in records)
+    known = [r for r in records if r is not None]
+    checkpoints = sorted({(r.get('checkpoint') or {}).get('path', 'untrained') for r in known})
+    if len(known) < len(records) or not records:
+        checkpoints.append('unknown (no provenance recorded)')
+    return {'source': source, 'results_npz': str(results_npz) if results_npz else None,
+            'untrained': untrained, 'provenance_unknown': len(known) < len(records) or
+            not records, 'checkpoint': ', '.join(checkpoints),
+            'provenance': known[0] if len({json.dumps(r, sort_keys=True) for r in known}) == 1
+            else known}
+
+
+def untrained_note(model: dict) -> tuple[str, str] | None:
+    """Return (title, text) of the loud warning for untrained or unknown predictions, or None."""
+    if model.get('provenance_unknown'):
+        return ('UNKNOWN PROVENANCE, treated as UNTRAINED', 'The results do not record which '
+                'model produced them; these numbers may come from random weights.')
+    if model['untrained']:
+        return ('UNTRAINED MODEL', 'No checkpoint was given, so the tiny preset ran with random '
+                'weights. These numbers only show that the pipeline works; they say nothing '
+                'about DVGT-2.')
+    return None
+
+
 def _summary_markdown(rows, mean, scenes, model, depth_type) -> str:
     """Return the text of summary.md."""
     lines = ['# DVGT-2 evaluation', '']
-    if model['untrained']:
-        lines += ['> **WARNING: UNTRAINED MODEL.** No checkpoint was given, so the tiny preset '
-                  'ran with random weights. These numbers only show that the pipeline works; '
-                  'they say nothing about DVGT-2.', '']
+    note = untrained_note(model)
+    if note:
+        lines += [f'> **WARNING: {note[0]}.** {note[1]}', '']
     lines += [f'Predictions: {model["source"]}; checkpoint: `{model["checkpoint"]}`.', '']
     for title, columns in _MD_TABLES:
         if all(all(_is_missing(row.get(c)) for row in rows) for c, _ in columns

@@ -9,10 +9,12 @@ with ``--npz-points``, the point maps.
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 from dvgt2_ros.evaluation.errors import EvaluationError
 from dvgt2_ros.evaluation.metrics.navsim import NAVSIM_NUM_POSES
+from dvgt2_ros.runtime.provenance import KEY as PROVENANCE_KEY
 import numpy as np
 
 RESULT_KEYS = ('stamp_ns', 'camera_stamps_ns', 'index', 'trajectory', 'pose')
@@ -36,7 +38,7 @@ def load_results(path: Path, max_frames: int = 0) -> dict:
     path = Path(path)
     try:
         with np.load(path, allow_pickle=False) as npz:
-            results = {key: npz[key] for key in npz.files}
+            results = {key: npz[key] for key in npz.files if key != PROVENANCE_KEY}
     except (OSError, ValueError, EOFError) as exc:
         raise EvaluationError(f'cannot read results npz {str(path)!r}: {exc}') from None
     missing = [key for key in RESULT_KEYS if key not in results]
@@ -80,3 +82,27 @@ def segments(index: np.ndarray) -> list[list[int]]:
             out.append([])
         out[-1].append(n)
     return out
+
+
+def load_provenance(path: Path) -> dict | None:
+    """Return the provenance record run_bag stored in a results npz (None: none recorded).
+
+    Raises:
+        EvaluationError: the file cannot be read or its record is not a JSON object.
+    """
+    path = Path(path)
+    try:
+        with np.load(path, allow_pickle=False) as npz:
+            if PROVENANCE_KEY not in npz.files:
+                return None
+            text = str(npz[PROVENANCE_KEY])
+    except (OSError, ValueError, EOFError) as exc:
+        raise EvaluationError(f'cannot read results npz {str(path)!r}: {exc}') from None
+    try:
+        record = json.loads(text)
+    except json.JSONDecodeError:
+        record = None
+    if not isinstance(record, dict):
+        raise EvaluationError(f'results npz {str(path)!r}: {PROVENANCE_KEY!r} is not a JSON '
+                              f'object: {text[:80]!r}')
+    return record

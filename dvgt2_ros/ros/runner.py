@@ -34,7 +34,6 @@ from dvgt2_ros.runtime.images import CompressedImage, RawImage
 from dvgt2_ros.runtime.provenance import KEY as PROVENANCE_KEY
 from dvgt2_ros.runtime.session import Session
 from dvgt2_ros.runtime.settings import load_settings, NODE_NAME, Settings
-from dvgt2_ros.runtime.settings import parse_overrides  # noqa: F401 - TODO(lead): evaluate
 import numpy as np
 from rclpy.serialization import serialize_message
 from tqdm import tqdm

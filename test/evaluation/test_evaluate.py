@@ -184,6 +184,7 @@ def oracle(truth, lateral=0.0, depth_scale=1.0, translation_scale=1.0, waypoints
 
 def evaluate_npz(bag, results, tmp_path, *extra):
     """Write ``results`` as an npz, run evaluate on it, return (exit code, scene row, mean)."""
+    tmp_path.mkdir(parents=True, exist_ok=True)
     npz = tmp_path / 'results.npz'
     np.savez(npz, **results)
     out = tmp_path / 'out'
@@ -269,9 +270,36 @@ def test_prediction_equal_to_the_ground_truth_scores_perfectly(scene_bag, truth,
     assert scene['n_cloud_pred_points'] == scene['n_cloud_gt_points'] == scene['n_depth_pixels']
     assert mean['l2_avg_3s'] == scene['l2_avg_3s']
     report = json.loads((tmp_path / 'out' / 'metrics.json').read_text())
-    assert report['model']['untrained'] is False
+    # the oracle npz records no model: unknown provenance is never scored as a trained model
+    assert report['model']['untrained'] is True and report['model']['provenance_unknown']
     assert 'results npz' in report['model']['source']
-    assert 'UNTRAINED' not in (tmp_path / 'out' / 'summary.md').read_text()
+    assert '**WARNING: UNKNOWN PROVENANCE, treated as UNTRAINED.**' in (
+        tmp_path / 'out' / 'summary.md').read_text()
+
+
+TRAINED = {'untrained': False, 'producer': 'run_bag', 'preset': 'dvgt2',
+           'checkpoint': {'path': '/models/dvgt2.pt', 'bytes': 6_840_000_000,
+                          'sha256_first_mib': 'ab' * 32}}
+
+
+def test_the_provenance_of_the_results_decides_the_untrained_label(scene_bag, truth, tmp_path):
+    trained = dict(oracle(truth, with_points=False),
+                   dvgt2_provenance=np.asarray(json.dumps(TRAINED)))
+    code, _, _ = evaluate_npz(scene_bag, trained, tmp_path / 'trained')
+    assert code == 0
+    report = json.loads((tmp_path / 'trained' / 'out' / 'metrics.json').read_text())
+    assert report['model']['untrained'] is False
+    assert report['model']['checkpoint'] == '/models/dvgt2.pt'
+    assert report['model']['provenance'] == TRAINED
+    assert 'UNTRAINED' not in (tmp_path / 'trained' / 'out' / 'summary.md').read_text()
+    untrained = dict(oracle(truth, with_points=False), dvgt2_provenance=np.asarray(
+        json.dumps(dict(TRAINED, untrained=True, checkpoint=None))))
+    code, _, _ = evaluate_npz(scene_bag, untrained, tmp_path / 'untrained')
+    assert code == 0
+    report = json.loads((tmp_path / 'untrained' / 'out' / 'metrics.json').read_text())
+    assert report['model']['untrained'] is True and not report['model']['provenance_unknown']
+    assert '**WARNING: UNTRAINED MODEL.**' in (
+        tmp_path / 'untrained' / 'out' / 'summary.md').read_text()
 
 
 def test_known_errors_give_exactly_those_errors(scene_bag, truth, tmp_path):
