@@ -38,7 +38,8 @@ from dvgt2_ros.cli import EXIT_USAGE, run_main, UsageError
 from dvgt2_ros.evaluation.columns import AUC_THRESHOLD_DEG
 from dvgt2_ros.evaluation.errors import EvaluationError
 from dvgt2_ros.evaluation.ground_truth import read_ground_truth
-from dvgt2_ros.evaluation.report import describe_model, untrained_note, write_outputs
+from dvgt2_ros.evaluation.report import (describe_model, REPORT_FILES, untrained_note,
+                                         write_outputs)
 from dvgt2_ros.evaluation.results import load_provenance, load_results
 from dvgt2_ros.evaluation.scoring import CLOUD_POINTS, evaluate_scene
 from dvgt2_ros.ros.runner import run as run_bag
@@ -122,6 +123,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help='score only the first model frames of each bag (0: all)')
     parser.add_argument('--save-npz', action='store_true',
                         help='keep the per-frame results as <out>/<scene>_results.npz (large)')
+    parser.add_argument('--overwrite', action='store_true',
+                        help='replace the metrics of an earlier evaluation in --out')
     parser.add_argument('--no-progress', action='store_true', help='no progress bars')
     return parser
 
@@ -175,10 +178,25 @@ def _evaluate(args, settings: Settings, bags: list[Path]) -> int:
     return 0
 
 
+def check_output_folder(out: Path, overwrite: bool) -> None:
+    """Refuse, before any work, an --out that is a file or holds an earlier evaluation.
+
+    Raises:
+        UsageError: naming the path (and the files that would be replaced).
+    """
+    if out.exists() and not out.is_dir():
+        raise UsageError(f'--out {str(out)!r} exists and is not a folder')
+    earlier = sorted(name for name in REPORT_FILES if (out / name).exists())
+    if earlier and not overwrite:
+        raise UsageError(f'{str(out)!r} already holds an evaluation ({", ".join(earlier)}); '
+                         'pass --overwrite to replace it')
+
+
 def _run(args) -> int:
     """Check the arguments, find the bags and evaluate them (under :func:`run_main`)."""
     if args.cloud_points <= 0 or args.max_frames < 0:
         raise UsageError('--cloud-points must be positive and --max-frames >= 0')
+    check_output_folder(args.out, args.overwrite)
     parse_overrides(args.param)   # a malformed -p fails before any bag is read
     bags = find_bags(args.bags)
     if args.results_npz is not None and len(bags) != 1:

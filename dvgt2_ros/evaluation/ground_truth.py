@@ -19,13 +19,13 @@ from typing import Optional
 
 from dvgt2_ros.bag import topics as bag_topics
 from dvgt2_ros.bag.errors import BagError
+from dvgt2_ros.bag.reader import deserialize, open_bag, read_messages
 from dvgt2_ros.bag.typestore import typestore
 from dvgt2_ros.evaluation.errors import EvaluationError
 from dvgt2_ros.geometry import invert_transform, matrix_yaw, NS_PER_S, ns_to_s, stamp_to_ns
 from dvgt2_ros.geometry import transform_matrix, transform_points
 from dvgt2_ros.model.preprocess import TARGET_SIZE, target_size
 import numpy as np
-from rosbags.highlevel import AnyReader, AnyReaderError
 
 MATCH_S = 0.25
 """Largest distance (s) between a frame's stamp and the GT key frame (future path, boxes,
@@ -284,8 +284,6 @@ def read_ground_truth(bag: Path, camera_topics) -> GroundTruth:
             the bag holds no ground truth at all (no ego future, no /tf ego pose, no LiDAR).
     """
     bag = Path(bag)
-    if not bag.exists():
-        raise EvaluationError(f'bag {str(bag)!r} does not exist')
     gt = GroundTruth(bag)
     info_topics = {camera_info_topic_of(t): t for t in camera_topics}
     wanted = {bag_topics.TF, bag_topics.TF_STATIC, bag_topics.GT_EGO_FUTURE,
@@ -295,14 +293,14 @@ def read_ground_truth(bag: Path, camera_topics) -> GroundTruth:
     ego, futures, boxes, sweeps, frames = [], [], [], [], []
     cameras: dict[str, list] = {}
     try:
-        with AnyReader([bag], default_typestore=typestore()) as reader:
+        with open_bag(bag) as reader:
             connections = [c for c in reader.connections if c.topic in wanted]
             gt.has_boxes = any(c.topic == bag_topics.GT_BOXES for c in connections)
             # an empty list would make rosbags read every connection
-            messages = reader.messages(connections=connections) if connections else ()
+            messages = read_messages(reader, bag, connections) if connections else ()
             for connection, log_ns, raw in messages:
                 topic = connection.topic
-                msg = reader.deserialize(raw, connection.msgtype)
+                msg = deserialize(reader, raw, connection, bag)
                 where = f'{str(bag)!r} {topic} at {ns_to_s(log_ns):.3f} s'
                 if topic in (bag_topics.TF, bag_topics.TF_STATIC):
                     for tf in msg.transforms:
@@ -345,8 +343,8 @@ def read_ground_truth(bag: Path, camera_topics) -> GroundTruth:
                                         int(msg.height), k, np.asarray(msg.d, np.float64))
                     cameras.setdefault(info_topics[topic], []).append(
                         (stamp_to_ns(msg.header.stamp), model))
-    except (AnyReaderError, OSError, BagError) as exc:
-        raise EvaluationError(f'cannot read bag {str(bag)!r}: {exc}') from None
+    except BagError as exc:
+        raise EvaluationError(str(exc)) from None
     except (KeyError, AttributeError, ValueError) as exc:
         raise EvaluationError(f'{str(bag)!r}: malformed ground-truth message: {exc!r}') from None
     ego.sort(key=lambda item: item[0])

@@ -182,6 +182,10 @@ def write_outputs(out: Path, scenes: list[SceneResult], model: dict, settings: S
     return written
 
 
+#: The files every evaluation writes (figures and trajectory.json come on top).
+REPORT_FILES = ('metrics.csv', 'metrics.json', 'summary.md')
+
+
 def describe_model(source: str, records: list[dict | None], results_npz: Path | None = None
                    ) -> dict:
     """Describe the predictions for metrics.json / summary.md from their provenance records.

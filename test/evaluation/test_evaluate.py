@@ -14,6 +14,7 @@ AUC = 100 %, Abs Rel = 0, and a known error must score exactly that error. Input
 import csv
 import json
 import math
+import shutil
 from pathlib import Path
 import pickle
 
@@ -318,7 +319,7 @@ def test_known_errors_give_exactly_those_errors(scene_bag, truth, tmp_path):
     assert scene['pose_trans_err_mean_deg'] < 1e-4
 
     code, scene, _ = evaluate_npz(scene_bag, oracle(truth, depth_scale=1.3), tmp_path,
-                                  '--depth-type', 'ray')
+                                  '--depth-type', 'ray', '--overwrite')
     assert code == 0
     assert scene['depth_abs_rel'] == pytest.approx(0.3, abs=1e-5)
     assert scene['depth_delta_1_25_pct'] == 0.0             # 1.3 > 1.25 everywhere
@@ -476,3 +477,31 @@ def test_bad_arguments_exit_with_2(scene_bag, tmp_path, capsys):
     assert '--results-npz needs exactly one bag, got 2' in capsys.readouterr().err
     assert main(['--help']) == 0
     assert 'BAG_OR_FOLDER' in capsys.readouterr().out
+
+
+def test_an_earlier_evaluation_is_not_overwritten_silently(scene_bag, truth, tmp_path, capsys):
+    code, _, _ = evaluate_npz(scene_bag, oracle(truth, with_points=False), tmp_path)
+    assert code == 0
+    before = (tmp_path / 'out' / 'metrics.csv').read_bytes()
+    code, _, _ = evaluate_npz(scene_bag, oracle(truth, lateral=1.0, with_points=False), tmp_path)
+    err = capsys.readouterr().err
+    assert code == 2 and 'already holds an evaluation (metrics.csv, metrics.json, summary.md)' \
+        in err and '--overwrite' in err
+    assert (tmp_path / 'out' / 'metrics.csv').read_bytes() == before
+    code, scene, _ = evaluate_npz(scene_bag, oracle(truth, lateral=1.0, with_points=False),
+                                  tmp_path, '--overwrite')
+    assert code == 0 and scene['l2_at_1s'] == pytest.approx(1.0)
+    (tmp_path / 'file').write_text('x')
+    assert main([str(scene_bag), '--params-file', PARAMS, '--out', str(tmp_path / 'file'),
+                 '--results-npz', str(tmp_path / 'results.npz')]) == 2
+    assert 'is not a folder' in capsys.readouterr().err
+
+
+def test_a_garbage_metadata_error_is_one_short_line(scene_bag, tmp_path, capsys):
+    bag = tmp_path / 'bag'
+    shutil.copytree(scene_bag, bag)
+    (bag / 'metadata.yaml').write_bytes(bytes(range(256)) * 30)
+    assert main([str(bag), '--params-file', PARAMS, '--out', str(tmp_path / 'o'),
+                 '--no-progress']) == 2
+    err = capsys.readouterr().err
+    assert err.count('\n') == 1 and len(err) < 500 and str(bag) in err, err
