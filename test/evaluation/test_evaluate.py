@@ -14,9 +14,9 @@ AUC = 100 %, Abs Rel = 0, and a known error must score exactly that error. Input
 import csv
 import json
 import math
-import shutil
 from pathlib import Path
 import pickle
+import shutil
 
 from dvgt2_ros.bag import openscene
 from dvgt2_ros.bag.builders import make_string
