@@ -7,9 +7,10 @@ released size and layout (1,951 tensors, 1.71 B parameters, fp32, official key n
 under "model" like a training checkpoint). The load is measured in a fresh process: build on
 the meta device, memory-map the file, assign the tensors, move to --device. A naive
 `DVGT2(config).load_state_dict(torch.load(path))` needs two copies of the weights; the point is
-to stay near one. Last line: one JSON object.
+to stay near one. `--naive` measures that naive load too, in its own fresh process, so both
+figures (and their ratio) come from one run. Last line: one JSON object.
 
-    benchmark_checkpoint --make /tmp/dvgt2_random.pt --preset dvgt2
+    benchmark_checkpoint --make /tmp/dvgt2_random.pt --preset dvgt2 --naive
 """
 
 from __future__ import annotations
@@ -41,7 +42,14 @@ def hwm():
             return int(line.split()[1])
 before = hwm()
 start = time.perf_counter()
-model = load_model(DVGT2Config.preset(sys.argv[2]), sys.argv[1], device=sys.argv[3])
+if sys.argv[4] == 'naive':      # what a first implementation does: build, torch.load, copy in
+    from dvgt2_ros.model.dvgt2 import DVGT2
+    model = DVGT2(DVGT2Config.preset(sys.argv[2])).to(sys.argv[3])
+    state = torch.load(sys.argv[1], map_location=sys.argv[3], weights_only=True)
+    model.load_state_dict(state.get('model', state))
+    del state
+else:
+    model = load_model(DVGT2Config.preset(sys.argv[2]), sys.argv[1], device=sys.argv[3])
 seconds = time.perf_counter() - start
 loaded = hwm()
 # the memory map pages weights in lazily; touch every byte so the peak is what inference needs
@@ -73,6 +81,17 @@ def make_checkpoint(path: Path, preset: str) -> int:
     return path.stat().st_size
 
 
+def _measure(path: Path, args: argparse.Namespace, mode: str) -> dict:
+    """Load the checkpoint once in a fresh process ('load_model' or 'naive'); its record."""
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(
+        [str(Path(__file__).resolve().parents[2]), os.environ.get('PYTHONPATH', '')]))
+    child = subprocess.run([sys.executable, '-c', CHILD, str(path), args.preset, args.device,
+                            mode], capture_output=True, text=True, env=env, check=False)
+    if child.returncode:
+        raise RuntimeError(f'the {mode} load failed in its process:\n{child.stderr}')
+    return json.loads(child.stdout.strip().splitlines()[-1])
+
+
 def main(argv: list[str] | None = None) -> int:
     """Optionally make the checkpoint, then measure one load in a fresh process."""
     parser = benchmark_parser(PROG, __doc__)
@@ -80,6 +99,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--make', type=Path, help='write a random checkpoint here first')
     add_model_arguments(parser, 'dvgt2', config_json=False)
     parser.add_argument('--device', default='cpu')
+    parser.add_argument('--naive', action='store_true',
+                        help='also measure DVGT2(config).load_state_dict(torch.load(path))')
     args = parser.parse_args(argv)
     if (args.make or args.checkpoint) is None:
         parser.error('give a checkpoint or --make PATH')
@@ -98,15 +119,8 @@ def _run(args: argparse.Namespace) -> int:
         record['make_s'] = round(time.perf_counter() - start, 1)
         print(f'wrote {args.make} ({record["checkpoint_bytes"] / 1e9:.2f} GB) in '
               f'{record["make_s"]} s', flush=True)
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join(
-        [str(Path(__file__).resolve().parents[2]), os.environ.get('PYTHONPATH', '')]))
-    child = subprocess.run([sys.executable, '-c', CHILD, str(path), args.preset, args.device],
-                           capture_output=True, text=True, env=env, check=False)
-    if child.returncode:
-        print(child.stderr, file=sys.stderr)
-        return 1
-    result = json.loads(child.stdout.strip().splitlines()[-1])
     size = path.stat().st_size
+    result = _measure(path, args, 'load_model')
     record.update(result, checkpoint_bytes=size,
                   peak_rss_over_checkpoint=round(result['peak_rss_kib'] * 1024 / size, 3))
     print(f'loaded {result["parameters"]:,} parameters in {result["load_s"]:.1f} s (RSS '
@@ -114,7 +128,17 @@ def _run(args: argparse.Namespace) -> int:
           f'touching every weight ({result["touch_s"]:.1f} s) peak RSS '
           f'{result["peak_rss_kib"] / 2**20:.2f} GiB for a {size / 2**30:.2f} GiB checkpoint '
           f'({record["peak_rss_over_checkpoint"]:.2f}x; the process before loading: '
-          f'{result["rss_before_kib"] / 2**20:.2f} GiB)')
+          f'{result["rss_before_kib"] / 2**20:.2f} GiB)', flush=True)
+    if args.naive:
+        naive = _measure(path, args, 'naive')
+        record['naive'] = dict(naive, peak_rss_over_checkpoint=round(
+            naive['peak_rss_kib'] * 1024 / size, 3))
+        record['naive_over_load_model'] = {
+            'load_s': round(naive['load_s'] / result['load_s'], 2),
+            'peak_rss': round(naive['peak_rss_kib'] / result['peak_rss_kib'], 2)}
+        ratio = record['naive']['peak_rss_over_checkpoint']
+        print(f'naive load_state_dict(torch.load(...)): {naive["load_s"]:.1f} s, peak RSS '
+              f'{naive["peak_rss_kib"] / 2**20:.2f} GiB ({ratio:.2f}x the file)')
     print_record(record)
     return 0
 
