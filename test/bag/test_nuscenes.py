@@ -219,10 +219,13 @@ def test_key_frame_bag_message_by_message(dataset, tables, key_bag, bag_tools):
     assert meta['version'] == 9 and meta['storage_identifier'] == 'mcap'
     qos = {e['topic_metadata']['name']: e['topic_metadata']['offered_qos_profiles']
            for e in meta['topics_with_message_count']}
+    # every topic offered as a Jazzy recording stores it: /tf_static latched, the rest volatile
+    assert meta['ros_distro'] == 'jazzy'
     assert qos['/tf_static'][0]['durability'] == 'transient_local'
-    assert qos['/tf_static'][0]['depth'] == 1 and qos['/tf_static'][0]['history'] == 'keep_last'
     assert qos['/tf_static'][0]['reliability'] == 'reliable'
-    assert all(not v for k, v in qos.items() if k != '/tf_static')
+    assert qos['/tf_static'][0]['history'] == 'unknown' and qos['/tf_static'][0]['depth'] == 0
+    assert all(len(v) == 1 and v[0]['durability'] == 'volatile' and v[0]['reliability'] ==
+               'reliable' for k, v in qos.items() if k != '/tf_static')
 
     # /tf: map -> base_link at each written sample_data's own ego pose
     pose_at = {sd['timestamp'] * 1000: tables.by['ego_pose'][sd['ego_pose_token']]

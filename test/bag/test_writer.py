@@ -34,12 +34,28 @@ def test_success_leaves_only_the_final_bag(tmp_path, bag_tools):
     assert meta['version'] == 9 and meta['storage_identifier'] == 'mcap'
     qos = {e['topic_metadata']['name']: e['topic_metadata']['offered_qos_profiles']
            for e in meta['topics_with_message_count']}
-    assert qos['/chatter'] == []
+    assert meta['ros_distro'] == 'jazzy' and meta['custom_data'] is None
+    infinite = {'sec': 9223372036, 'nsec': 854775807}      # rmw's infinite, as discovered
+    (plain,) = qos['/chatter']
+    assert plain['durability'] == 'volatile' and plain['reliability'] == 'reliable'
     (latched,) = qos['/tf_static']
-    assert latched['durability'] == 'transient_local' and latched['depth'] == 1
-    assert latched['history'] == 'keep_last' and latched['reliability'] == 'reliable'
+    assert latched['durability'] == 'transient_local' and latched['depth'] == 0
+    assert latched['history'] == 'unknown' and latched['reliability'] == 'reliable'
     assert latched['liveliness'] == 'automatic'
-    assert latched['deadline'] == {'sec': 0, 'nsec': 0}
+    assert latched['deadline'] == latched['lifespan'] == infinite
+
+
+def test_given_qos_and_custom_data_reach_metadata(tmp_path, bag_tools):
+    best_effort = w.offered_qos('volatile', 'best_effort')
+    with w.BagWriter(tmp_path / 'bag', qos={'/cam': best_effort},
+                     custom_data={'who': 'me'}) as bag:
+        bag.write('/cam', b.make_string('x'), 1)
+        bag.set_custom_data('when', 'now')
+    meta = bag_tools.metadata(tmp_path / 'bag')
+    assert meta['custom_data'] == {'who': 'me', 'when': 'now'}
+    (cam,) = meta['topics_with_message_count'][0]['topic_metadata']['offered_qos_profiles']
+    assert cam['reliability'] == 'best_effort'
+
 
 
 @pytest.mark.parametrize('error', [RuntimeError('boom'), KeyboardInterrupt()])
