@@ -57,7 +57,6 @@ def test_given_qos_and_custom_data_reach_metadata(tmp_path, bag_tools):
     assert cam['reliability'] == 'best_effort'
 
 
-
 @pytest.mark.parametrize('error', [RuntimeError('boom'), KeyboardInterrupt()])
 def test_exception_removes_everything(tmp_path, error):
     out = tmp_path / 'bags'
