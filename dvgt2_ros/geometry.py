@@ -164,6 +164,20 @@ def invert_transform(transform) -> np.ndarray:
     return out
 
 
+def interpolate_transform(a: np.ndarray, b: np.ndarray, fraction: float) -> np.ndarray:
+    """Rigid transform `fraction` of the way from a to b [4, 4]: lerp of t, slerp of R."""
+    qa, qb = matrix_to_quat(a[:3, :3]), matrix_to_quat(b[:3, :3])
+    dot = float(np.dot(qa, qb))
+    if dot < 0:                       # the shorter way round
+        qb, dot = -qb, -dot
+    if dot > 0.9995:                  # nearly equal: slerp's sin(theta) would underflow
+        q = qa + fraction * (qb - qa)
+    else:
+        theta = np.arccos(dot)
+        q = (np.sin((1 - fraction) * theta) * qa + np.sin(fraction * theta) * qb) / np.sin(theta)
+    return transform_matrix(a[:3, 3] + fraction * (b[:3, 3] - a[:3, 3]), q)
+
+
 def transform_points(points, transform):
     """Apply transforms T_target_source to points (numpy arrays or torch tensors alike).
 

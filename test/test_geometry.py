@@ -41,6 +41,22 @@ def test_rigid_inverse_is_vectorised_and_exact():
     assert g.matrix_yaw(mats[:, :3, :3]).shape == (5,)
 
 
+def test_interpolated_transforms_are_rigid_and_take_the_short_way():
+    a = g.transform_matrix((0.0, 0.0, 0.0), g.yaw_to_quat(0.0))
+    b = g.transform_matrix((4.0, 2.0, 0.0), g.yaw_to_quat(1.0))
+    half = g.interpolate_transform(a, b, 0.5)
+    assert np.allclose(half[:3, 3], [2.0, 1.0, 0.0]) and g.quat_yaw(
+        g.matrix_to_quat(half[:3, :3])) == pytest.approx(0.5)
+    assert np.allclose(g.interpolate_transform(a, b, 0.0), a)
+    assert np.allclose(g.interpolate_transform(a, b, 1.0), b)
+    # from +170 to -170 degrees goes through 180, not through 0
+    c = g.transform_matrix((0, 0, 0), g.yaw_to_quat(math.radians(170)))
+    d = g.transform_matrix((0, 0, 0), g.yaw_to_quat(math.radians(-170)))
+    mid = g.interpolate_transform(c, d, 0.5)
+    assert abs(g.matrix_yaw(mid[:3, :3])) == pytest.approx(math.pi)
+    assert np.allclose(mid[:3, :3] @ mid[:3, :3].T, np.eye(3))
+
+
 def test_transform_points_numpy_and_torch_agree():
     transform = g.transform_matrix((1.0, 2.0, 3.0), g.yaw_to_quat(math.pi / 2))
     # 90 degrees about z: x -> y

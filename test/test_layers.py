@@ -26,7 +26,8 @@ RANKS = {'': 0, 'errors': 0, 'cli': 0, 'json_io': 0, 'geometry': 0,
 #: Third-party top-level package -> the lowest rank allowed to import it.
 THIRD_PARTY = {'numpy': 0, 'yaml': 3, 'PIL': 1, 'safetensors': 1, 'torch': 1, 'scipy': 1,
                'tqdm': 1, 'simplejpeg': 3, 'onnx': 2, 'onnxruntime': 2, 'onnxscript': 2,
-               'rosbags': 4, 'matplotlib': 5, 'rclpy': 6, 'ament_index_python': 6,
+               'rosbags': 4, 'matplotlib': 5, 'tensorboard': 5, 'mpl_toolkits': 5, 'rclpy': 6,
+               'ament_index_python': 6,
                'builtin_interfaces': 6, 'diagnostic_msgs': 6, 'geometry_msgs': 6,
                'nav_msgs': 6, 'rcl_interfaces': 6, 'rosgraph_msgs': 6, 'sensor_msgs': 6,
                'std_msgs': 6, 'tf2_ros': 6, 'visualization_msgs': 6, 'ray': 8, 'viser': 8}

@@ -54,3 +54,14 @@ def openscene_image_topic(channel: str) -> str:
 def camera_info_topic(channel: str) -> str:
     """Return the CameraInfo topic of a camera channel."""
     return f'/{channel.lower()}/camera_info'
+
+
+def camera_info_topic_of(image_topic: str) -> str:
+    """Return the CameraInfo topic beside an image topic (the image_transport convention).
+
+    '/cam_front/image_rect/compressed' -> '/cam_front/camera_info'; '/cam/image_raw' ->
+    '/cam/camera_info'.
+    """
+    base = image_topic[:-len('/compressed')] if image_topic.endswith('/compressed') else (
+        image_topic)
+    return f'{base.rsplit("/", 1)[0]}/camera_info'

@@ -18,12 +18,14 @@ from pathlib import Path
 from typing import Optional
 
 from dvgt2_ros.bag import topics as bag_topics
+from dvgt2_ros.bag.decode import (camera_model, CameraModel, cloud_xyz, frame_name, nearest,
+                                  pose_to_matrix, transform_to_matrix)
 from dvgt2_ros.bag.errors import BagError
 from dvgt2_ros.bag.reader import deserialize, open_bag, read_messages
 from dvgt2_ros.bag.typestore import typestore
 from dvgt2_ros.evaluation.errors import EvaluationError
-from dvgt2_ros.geometry import invert_transform, matrix_yaw, NS_PER_S, ns_to_s, stamp_to_ns
-from dvgt2_ros.geometry import transform_matrix, transform_points
+from dvgt2_ros.geometry import invert_transform, matrix_yaw, ns_to_s, stamp_to_ns
+from dvgt2_ros.geometry import transform_points
 from dvgt2_ros.model.preprocess import TARGET_SIZE, target_size
 import numpy as np
 
@@ -37,43 +39,6 @@ LIDAR_MATCH_S = 0.1
 """Largest distance (s) between a frame's stamp and the LiDAR sweep scored against it."""
 VEHICLE_PREFIX = 'vehicle.'
 """Namespace prefix of the GT boxes that count for the collision rate."""
-
-
-def _matrix(translation, rotation) -> np.ndarray:
-    """Return the 4x4 transform of a ROS translation (Vector3 / Point) and quaternion."""
-    return transform_matrix([translation.x, translation.y, translation.z],
-                            [rotation.w, rotation.x, rotation.y, rotation.z])
-
-
-def _frame(frame_id: str) -> str:
-    """Return a tf frame id without a leading slash."""
-    return frame_id[1:] if frame_id.startswith('/') else frame_id
-
-
-def camera_info_topic_of(image_topic: str) -> str:
-    """Return the CameraInfo topic beside an image topic (the image_transport convention).
-
-    Args:
-        image_topic: e.g. ``'/cam_front/image_rect/compressed'`` or ``'/cam/image_raw'``.
-
-    Returns:
-        e.g. ``'/cam_front/camera_info'``.
-    """
-    base = image_topic[:-len('/compressed')] if image_topic.endswith('/compressed') else (
-        image_topic)
-    namespace = base.rsplit('/', 1)[0]
-    return f'{namespace}/camera_info'
-
-
-@dataclasses.dataclass
-class CameraModel:
-    """One CameraInfo: optical frame, image size (pixels), K ``[3, 3]`` and D."""
-
-    frame_id: str
-    width: int
-    height: int
-    k: np.ndarray
-    d: np.ndarray
 
 
 @dataclasses.dataclass
@@ -130,48 +95,6 @@ class Sweep:
     points: np.ndarray
 
 
-def _nearest(stamps: np.ndarray, stamp_ns: int, tolerance_s: Optional[float]) -> Optional[int]:
-    """Return the index of the stamp nearest to ``stamp_ns`` (None if none within tolerance)."""
-    if stamps.size == 0:
-        return None
-    j = int(np.searchsorted(stamps, stamp_ns))
-    best = min((i for i in (j - 1, j) if 0 <= i < stamps.size),
-               key=lambda i: abs(int(stamps[i]) - int(stamp_ns)))
-    if tolerance_s is not None and abs(int(stamps[best]) - int(stamp_ns)) > tolerance_s * NS_PER_S:
-        return None
-    return best
-
-
-def _cloud_xyz(msg, where: str) -> np.ndarray:
-    """Return the finite x, y, z of a PointCloud2 as float64 ``[N, 3]``."""
-    codes = {7: 'f4', 8: 'f8'}
-    fields = {f.name: f for f in msg.fields}
-    missing = [name for name in 'xyz' if name not in fields]
-    if missing:
-        raise EvaluationError(f'{where}: PointCloud2 has no field {missing!r}')
-    bad = [name for name in 'xyz' if fields[name].datatype not in codes]
-    if bad:
-        raise EvaluationError(f'{where}: PointCloud2 field {bad[0]!r} is not float32/float64 '
-                              f'(datatype {fields[bad[0]].datatype!r})')
-    order = '>' if msg.is_bigendian else '<'
-    dtype = np.dtype({'names': list('xyz'),
-                      'formats': [order + codes[fields[n].datatype] for n in 'xyz'],
-                      'offsets': [fields[n].offset for n in 'xyz'],
-                      'itemsize': int(msg.point_step)})
-    data = np.asarray(msg.data, dtype=np.uint8).reshape(-1)
-    rows = []
-    for row in range(int(msg.height)):
-        start = row * int(msg.row_step)
-        chunk = data[start:start + int(msg.width) * int(msg.point_step)]
-        if chunk.size < int(msg.width) * int(msg.point_step):
-            raise EvaluationError(f'{where}: PointCloud2 data holds {data.size} bytes, too few '
-                                  f'for {msg.height} x {msg.width} points')
-        rows.append(np.frombuffer(chunk.tobytes(), dtype=dtype))
-    cloud = np.concatenate(rows) if rows else np.zeros(0, dtype)
-    xyz = np.stack([cloud[n].astype(np.float64) for n in 'xyz'], axis=-1).reshape(-1, 3)
-    return xyz[np.all(np.isfinite(xyz), axis=1)]
-
-
 class GroundTruth:
     """Everything a converted bag holds for scoring (see :func:`read_ground_truth`).
 
@@ -207,33 +130,33 @@ class GroundTruth:
 
     def ego_pose(self, stamp_ns: int) -> Optional[np.ndarray]:
         """Return ``T_{map<-base_link}`` nearest to ``stamp_ns`` (within POSE_TOLERANCE_S)."""
-        i = _nearest(self.ego_stamps, stamp_ns, POSE_TOLERANCE_S)
+        i = nearest(self.ego_stamps, stamp_ns, POSE_TOLERANCE_S)
         return None if i is None else self.ego_poses[i]
 
     def future(self, stamp_ns: int) -> Optional[FuturePath]:
         """Return the GT future of the key frame nearest to ``stamp_ns`` within :data:`MATCH_S`."""
-        i = _nearest(self.future_stamps, stamp_ns, MATCH_S)
+        i = nearest(self.future_stamps, stamp_ns, MATCH_S)
         return None if i is None else self.futures[i]
 
     def vehicle_boxes(self, stamp_ns: int) -> Optional[Boxes]:
         """Return the vehicle boxes of the key frame nearest to ``stamp_ns`` (within MATCH_S)."""
-        i = _nearest(self.box_stamps, stamp_ns, MATCH_S)
+        i = nearest(self.box_stamps, stamp_ns, MATCH_S)
         return None if i is None else self.boxes[i]
 
     def sweep(self, stamp_ns: int) -> Optional[Sweep]:
         """Return the LiDAR sweep nearest to ``stamp_ns`` within :data:`LIDAR_MATCH_S`."""
-        i = _nearest(self.sweep_stamps, stamp_ns, LIDAR_MATCH_S)
+        i = nearest(self.sweep_stamps, stamp_ns, LIDAR_MATCH_S)
         return None if i is None else self.sweeps[i]
 
     def camera(self, topic: str, stamp_ns: int) -> Optional[CameraModel]:
         """Return the CameraInfo of ``topic`` nearest to ``stamp_ns`` (None without any)."""
         stamps, models = self.cameras.get(topic, (np.zeros(0, np.int64), []))
-        i = _nearest(stamps, stamp_ns, None)
+        i = nearest(stamps, stamp_ns, None)
         return None if i is None else models[i]
 
     def frame_info(self, stamp_ns: int) -> dict:
         """Return the ``/dataset/frame`` JSON nearest to ``stamp_ns`` (within MATCH_S) or {}."""
-        i = _nearest(self.frame_stamps, stamp_ns, MATCH_S)
+        i = nearest(self.frame_stamps, stamp_ns, MATCH_S)
         return {} if i is None else self.frames[i]
 
     def static_transform(self, target: str, source: str) -> np.ndarray:
@@ -260,8 +183,8 @@ class GroundTruth:
             raise EvaluationError(f'{str(self.bag)!r}: /tf_static has a cycle through '
                                   f'{frame!r}')
 
-        root_s, root_source = to_root(_frame(source))
-        root_t, root_target = to_root(_frame(target))
+        root_s, root_source = to_root(frame_name(source))
+        root_t, root_target = to_root(frame_name(target))
         if root_s != root_t:
             raise EvaluationError(f'{str(self.bag)!r}: /tf_static connects no {target!r} to '
                                   f'{source!r} (known frames: {sorted(self.static)!r})')
@@ -274,7 +197,7 @@ def read_ground_truth(bag: Path, camera_topics) -> GroundTruth:
     Args:
         bag: bag folder (or .mcap / .db3 file).
         camera_topics: image topics in the model's view order; their CameraInfo topics are
-            read (see :func:`camera_info_topic_of`).
+            read (see :func:`dvgt2_ros.bag.topics.camera_info_topic_of`).
 
     Returns:
         The :class:`GroundTruth`.
@@ -285,7 +208,7 @@ def read_ground_truth(bag: Path, camera_topics) -> GroundTruth:
     """
     bag = Path(bag)
     gt = GroundTruth(bag)
-    info_topics = {camera_info_topic_of(t): t for t in camera_topics}
+    info_topics = {bag_topics.camera_info_topic_of(t): t for t in camera_topics}
     wanted = {bag_topics.TF, bag_topics.TF_STATIC, bag_topics.GT_EGO_FUTURE,
               bag_topics.GT_BOXES, bag_topics.LIDAR_POINTS, bag_topics.DATASET_FRAME,
               *info_topics}
@@ -304,14 +227,15 @@ def read_ground_truth(bag: Path, camera_topics) -> GroundTruth:
                 where = f'{str(bag)!r} {topic} at {ns_to_s(log_ns):.3f} s'
                 if topic in (bag_topics.TF, bag_topics.TF_STATIC):
                     for tf in msg.transforms:
-                        parent, child = _frame(tf.header.frame_id), _frame(tf.child_frame_id)
-                        matrix = _matrix(tf.transform.translation, tf.transform.rotation)
+                        parent = frame_name(tf.header.frame_id)
+                        child = frame_name(tf.child_frame_id)
+                        matrix = transform_to_matrix(tf.transform)
                         if topic == bag_topics.TF_STATIC:
                             gt.static[child] = (parent, matrix)
                         elif (parent, child) == (bag_topics.MAP_FRAME, bag_topics.BASE_FRAME):
                             ego.append((stamp_to_ns(tf.header.stamp), matrix))
                 elif topic == bag_topics.GT_EGO_FUTURE:
-                    poses = [_matrix(p.pose.position, p.pose.orientation) for p in msg.poses]
+                    poses = [pose_to_matrix(p.pose) for p in msg.poses]
                     poses = np.stack(poses) if poses else np.zeros((0, 4, 4))
                     futures.append(FuturePath(
                         stamp_ns=stamp_to_ns(msg.header.stamp),
@@ -321,7 +245,7 @@ def read_ground_truth(bag: Path, camera_topics) -> GroundTruth:
                 elif topic == bag_topics.GT_BOXES:
                     cubes = [m for m in msg.markers if m.action == marker_cls.ADD
                              and m.type == marker_cls.CUBE and m.ns.startswith(VEHICLE_PREFIX)]
-                    matrices = [_matrix(m.pose.position, m.pose.orientation) for m in cubes]
+                    matrices = [pose_to_matrix(m.pose) for m in cubes]
                     matrices = np.stack(matrices) if matrices else np.zeros((0, 4, 4))
                     stamp = (stamp_to_ns(msg.markers[0].header.stamp) if msg.markers
                              else log_ns)
@@ -330,7 +254,7 @@ def read_ground_truth(bag: Path, camera_topics) -> GroundTruth:
                         sizes=np.array([[m.scale.x, m.scale.y] for m in cubes]).reshape(-1, 2))))
                 elif topic == bag_topics.LIDAR_POINTS:
                     sweeps.append(Sweep(stamp_to_ns(msg.header.stamp),
-                                        _frame(msg.header.frame_id), _cloud_xyz(msg, where)))
+                                        frame_name(msg.header.frame_id), cloud_xyz(msg, where)))
                 elif topic == bag_topics.DATASET_FRAME:
                     try:
                         info = json.loads(msg.data)
@@ -338,11 +262,8 @@ def read_ground_truth(bag: Path, camera_topics) -> GroundTruth:
                         raise EvaluationError(f'{where}: not JSON: {exc}') from None
                     frames.append((log_ns, info if isinstance(info, dict) else {}))
                 elif topic in info_topics:
-                    k = np.asarray(msg.k, dtype=np.float64).reshape(3, 3)
-                    model = CameraModel(_frame(msg.header.frame_id), int(msg.width),
-                                        int(msg.height), k, np.asarray(msg.d, np.float64))
                     cameras.setdefault(info_topics[topic], []).append(
-                        (stamp_to_ns(msg.header.stamp), model))
+                        (stamp_to_ns(msg.header.stamp), camera_model(msg)))
     except BagError as exc:
         raise EvaluationError(str(exc)) from None
     except (KeyError, AttributeError, ValueError) as exc:

@@ -20,6 +20,7 @@ from pathlib import Path
 import sys
 
 from dvgt2_ros.bag import topics as bag_topics
+from dvgt2_ros.bag.decode import image_payload
 from dvgt2_ros.bag.errors import BagError
 from dvgt2_ros.bag.reader import check_topic_types, deserialize, open_bag, read_messages
 from dvgt2_ros.bag.typestore import canonical_cdr
@@ -30,7 +31,6 @@ from dvgt2_ros.json_io import dumps
 from dvgt2_ros.ros import messages
 from dvgt2_ros.ros.qos import as_recorded, OUTPUT_QOS
 from dvgt2_ros.runtime.errors import RuntimeInputError
-from dvgt2_ros.runtime.images import CompressedImage, RawImage
 from dvgt2_ros.runtime.provenance import KEY as PROVENANCE_KEY
 from dvgt2_ros.runtime.session import Session
 from dvgt2_ros.runtime.settings import load_settings, NODE_NAME, Settings
@@ -46,14 +46,6 @@ IMAGE_TYPES = ('sensor_msgs/msg/Image', 'sensor_msgs/msg/CompressedImage')
 def output_topic(relative: str, node_name: str = NODE_NAME) -> str:
     """'~/points' -> '/dvgt2/points' (what the node's private names expand to)."""
     return relative.replace('~', f'/{node_name}', 1)
-
-
-def to_payload(msgtype: str, msg) -> RawImage | CompressedImage:
-    """Turn a rosbags Image/CompressedImage into the runtime payload."""
-    if msgtype == 'sensor_msgs/msg/CompressedImage':
-        return CompressedImage(msg.format, msg.data)
-    return RawImage(msg.encoding, msg.height, msg.width, msg.step, msg.data,
-                    bool(msg.is_bigendian))
 
 
 class FrameLog:
@@ -198,7 +190,7 @@ def run(bag: Path, settings: Settings, out: Path | None, npz: Path | None = None
                     continue
                 stamp = stamp_to_ns(msg.header.stamp)
                 synced = pipeline.add_image(camera_index[topic], stamp,
-                                            to_payload(connection.msgtype, msg))
+                                            image_payload(msg, connection.msgtype))
                 if synced is None:
                     continue
                 try:

@@ -2,9 +2,10 @@
 # SPDX-License-Identifier: Apache-2.0
 """Tests of dvgt2_ros.evaluation.ground_truth: what a converted bag holds, the model-image K."""
 
+from dvgt2_ros.bag.decode import CameraModel
 from dvgt2_ros.bag.topics import NUSCENES_CAMERAS, nuscenes_image_topic
 from dvgt2_ros.evaluation import EvaluationError
-from dvgt2_ros.evaluation.ground_truth import camera_info_topic_of, CameraModel, MATCH_S
+from dvgt2_ros.evaluation.ground_truth import MATCH_S
 from dvgt2_ros.evaluation.ground_truth import model_intrinsics, read_ground_truth
 import numpy as np
 import pytest
@@ -24,11 +25,6 @@ def test_model_intrinsics_follow_the_resize_and_crop():
     # a narrower view centred in a wider frame by padding: 100 px on the left
     scaled = model_intrinsics(CameraModel('cam', 1600, 900, k, np.zeros(5)), 288, 712)
     assert scaled[0, 2] == pytest.approx(s * 816.8 - 0.5 + 100)
-
-
-def test_camera_info_topic_is_beside_the_image_topic():
-    assert camera_info_topic_of('/cam_front/image_rect/compressed') == '/cam_front/camera_info'
-    assert camera_info_topic_of('/cam/image_raw') == '/cam/camera_info'
 
 
 def test_read_ground_truth_of_the_sample_scene(scene_bag):

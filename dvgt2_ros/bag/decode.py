@@ -1,0 +1,111 @@
+# Copyright 2026 The dvgt2_ros Authors
+# SPDX-License-Identifier: Apache-2.0
+"""Message contents read from bags: transforms, poses, cameras, clouds, images, stamps.
+
+The readers of ground truth (evaluation), of training targets (training) and of results
+(viewer) all need the same few conversions of rosbags message dataclasses; they live here once.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from dvgt2_ros.bag.errors import BagError
+from dvgt2_ros.geometry import NS_PER_S, transform_matrix
+from dvgt2_ros.runtime.images import CompressedImage, RawImage
+import numpy as np
+
+#: PointField datatypes of the coordinates we read: FLOAT32, FLOAT64.
+POINT_FIELD_DTYPES = {7: 'f4', 8: 'f8'}
+
+
+def frame_name(frame_id: str) -> str:
+    """Return a tf frame id without its (deprecated) leading slash."""
+    return frame_id[1:] if frame_id.startswith('/') else frame_id
+
+
+def transform_to_matrix(transform) -> np.ndarray:
+    """[4, 4] of a geometry_msgs/Transform (translation, rotation), parent <- child."""
+    t, q = transform.translation, transform.rotation
+    return transform_matrix((t.x, t.y, t.z), (q.w, q.x, q.y, q.z))
+
+
+def pose_to_matrix(pose) -> np.ndarray:
+    """[4, 4] of a geometry_msgs/Pose (position, orientation), frame <- body."""
+    p, q = pose.position, pose.orientation
+    return transform_matrix((p.x, p.y, p.z), (q.w, q.x, q.y, q.z))
+
+
+@dataclass(frozen=True)
+class CameraModel:
+    """One sensor_msgs/CameraInfo: optical frame, image size (pixels), K [3, 3] and D [N]."""
+
+    frame_id: str
+    width: int
+    height: int
+    k: np.ndarray
+    d: np.ndarray
+
+
+def camera_model(msg) -> CameraModel:
+    """Return the CameraModel of a sensor_msgs/CameraInfo message."""
+    return CameraModel(frame_name(msg.header.frame_id), int(msg.width), int(msg.height),
+                       np.asarray(msg.k, np.float64).reshape(3, 3),
+                       np.asarray(msg.d, np.float64).reshape(-1))
+
+
+def cloud_xyz(msg, where: str) -> np.ndarray:
+    """Return the finite x, y, z of a sensor_msgs/PointCloud2 as float64 [N, 3] (its frame).
+
+    Args:
+        msg: the PointCloud2 (organised or not; any further fields are ignored).
+        where: the bag / topic / stamp, for the messages.
+
+    Raises:
+        BagError: no float32/float64 x, y, z fields, or too little data for its size.
+    """
+    fields = {f.name: f for f in msg.fields}
+    bad = [n for n in 'xyz' if n not in fields or fields[n].datatype not in POINT_FIELD_DTYPES]
+    if bad:
+        raise BagError(f'{where}: PointCloud2 needs float32/float64 fields x, y, z (missing or '
+                       f'of another type: {bad!r})')
+    order = '>' if msg.is_bigendian else '<'
+    dtype = np.dtype({'names': list('xyz'),
+                      'formats': [order + POINT_FIELD_DTYPES[fields[n].datatype] for n in 'xyz'],
+                      'offsets': [fields[n].offset for n in 'xyz'],
+                      'itemsize': int(msg.point_step)})
+    data = np.asarray(msg.data, dtype=np.uint8).reshape(-1)
+    width, step, row_step = int(msg.width), int(msg.point_step), int(msg.row_step)
+    rows = []
+    for row in range(int(msg.height)):
+        chunk = data[row * row_step: row * row_step + width * step]
+        if chunk.size < width * step:
+            raise BagError(f'{where}: PointCloud2 data holds {data.size} bytes, too few for '
+                           f'{msg.height} x {msg.width} points')
+        rows.append(np.frombuffer(chunk.tobytes(), dtype=dtype))
+    cloud = np.concatenate(rows) if rows else np.zeros(0, dtype)
+    xyz = np.stack([cloud[n].astype(np.float64) for n in 'xyz'], axis=-1).reshape(-1, 3)
+    return xyz[np.all(np.isfinite(xyz), axis=1)]
+
+
+def image_payload(msg, msgtype: str) -> RawImage | CompressedImage:
+    """Turn a sensor_msgs Image / CompressedImage read from a bag into the runtime's payload."""
+    if msgtype == 'sensor_msgs/msg/CompressedImage':
+        return CompressedImage(msg.format, msg.data)
+    return RawImage(msg.encoding, int(msg.height), int(msg.width), int(msg.step), msg.data,
+                    bool(msg.is_bigendian))
+
+
+def nearest(stamps: np.ndarray, stamp_ns: int, tolerance_s: float | None = None) -> int | None:
+    """Return the index of the stamp nearest to `stamp_ns` in sorted `stamps` [N] (ns).
+
+    None when `stamps` is empty or the nearest is further than `tolerance_s` seconds away.
+    """
+    if stamps.size == 0:
+        return None
+    j = int(np.searchsorted(stamps, stamp_ns))
+    best = min((i for i in (j - 1, j) if 0 <= i < stamps.size),
+               key=lambda i: abs(int(stamps[i]) - int(stamp_ns)))
+    if tolerance_s is not None and abs(int(stamps[best]) - int(stamp_ns)) > tolerance_s * NS_PER_S:
+        return None
+    return best

@@ -1,0 +1,54 @@
+# Copyright 2026 The dvgt2_ros Authors
+# SPDX-License-Identifier: Apache-2.0
+"""Tests of dvgt2_ros.bag.decode and the topic naming helpers: message contents as numpy."""
+
+from dvgt2_ros.bag import BagError
+from dvgt2_ros.bag.builders import make_camera_info, make_point_cloud, make_pose, make_transform
+from dvgt2_ros.bag.decode import (camera_model, cloud_xyz, frame_name, nearest, pose_to_matrix,
+                                  transform_to_matrix)
+from dvgt2_ros.bag.topics import camera_info_topic_of
+from dvgt2_ros.geometry import transform_matrix, yaw_to_quat
+import numpy as np
+import pytest
+
+
+def test_transforms_and_poses_round_trip_through_the_builders():
+    expected = transform_matrix((1.0, -2.0, 0.5), yaw_to_quat(0.3))
+    tf = make_transform(0, 'map', 'base_link', (1.0, -2.0, 0.5), yaw_to_quat(0.3))
+    assert np.allclose(transform_to_matrix(tf.transform), expected)
+    assert np.allclose(pose_to_matrix(make_pose((1.0, -2.0, 0.5), yaw_to_quat(0.3))), expected)
+    assert frame_name('/base_link') == frame_name('base_link') == 'base_link'
+
+
+def test_camera_model_of_a_camera_info():
+    k = np.array([[100.0, 0, 50], [0, 100, 25], [0, 0, 1]])
+    model = camera_model(make_camera_info(3, '/cam', 100, 50, k, d=[0.1, 0, 0, 0, 0]))
+    assert (model.frame_id, model.width, model.height) == ('cam', 100, 50)
+    assert np.array_equal(model.k, k) and model.d.tolist() == [0.1, 0, 0, 0, 0]
+
+
+def test_cloud_xyz_reads_the_coordinates_and_drops_non_finite_points():
+    points = np.zeros(3, dtype=[('x', '<f4'), ('y', '<f4'), ('z', '<f4'), ('i', '<f4')])
+    points['x'], points['y'] = [1, 2, np.nan], [4, 5, 6]
+    xyz = cloud_xyz(make_point_cloud(1, 'lidar', points), 'here')
+    assert xyz.dtype == np.float64 and xyz.tolist() == [[1, 4, 0], [2, 5, 0]]
+    short = make_point_cloud(1, 'lidar', points)
+    short.data = short.data[:20]
+    with pytest.raises(BagError, match='here: PointCloud2 data holds 20 bytes'):
+        cloud_xyz(short, 'here')
+    ints = make_point_cloud(1, 'lidar', np.zeros(2, dtype=[('x', '<u4'), ('y', '<f4')]))
+    with pytest.raises(BagError, match=r"fields x, y, z .*\['x', 'z'\]"):
+        cloud_xyz(ints, 'here')
+
+
+def test_nearest_stamp_with_and_without_a_tolerance():
+    stamps = np.array([0, 10**9, 2 * 10**9])
+    assert nearest(stamps, 1_400_000_000) == 1 and nearest(stamps, 1_600_000_000) == 2
+    assert nearest(stamps, 1_400_000_000, tolerance_s=0.3) is None
+    assert nearest(stamps, 1_200_000_000, tolerance_s=0.3) == 1
+    assert nearest(np.zeros(0, np.int64), 5) is None
+
+
+def test_camera_info_topic_is_beside_the_image_topic():
+    assert camera_info_topic_of('/cam_front/image_rect/compressed') == '/cam_front/camera_info'
+    assert camera_info_topic_of('/cam/image_raw') == '/cam/camera_info'

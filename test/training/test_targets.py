@@ -1,0 +1,126 @@
+# Copyright 2026 The dvgt2_ros Authors
+# SPDX-License-Identifier: Apache-2.0
+"""The target builder against the official targets of the golden drives, and its geometry.
+
+The golden README's check: from `depths / 0.1`, `intrinsics`, `raw.T_cam_world` and
+`raw.ego_to_world` (float64) the official points are reproduced within 1.35e-6 (x0.1 units),
+the masks exactly, the past poses within 2.0e-7, the future poses within 4.2e-7, the ego
+status exactly. Ours (float64 throughout, one cast): the same, the future poses within one
+float32 ulp (4.8e-7 at 4.8 units).
+"""
+
+import math
+
+from dvgt2_ros.geometry import invert_transform, transform_matrix
+from dvgt2_ros.training.errors import TrainingError
+from dvgt2_ros.training.targets import (clean_depth, clip_targets, distort, ego_rdf,
+                                        ego_status_target, pose_targets, project_to_depth,
+                                        resize_intrinsics, undistort, unproject)
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+
+def homogeneous(matrix):
+    out = np.zeros(matrix.shape[:-2] + (4, 4))
+    out[..., :3, :] = matrix
+    out[..., 3, 3] = 1.0
+    return out
+
+
+@pytest.mark.golden
+@pytest.mark.parametrize('drive', [0, 1])
+def test_targets_rebuilt_from_the_raw_annotations_match_the_official_ones(golden_training,
+                                                                          drive):
+    inputs, _ = golden_training
+    world_from_ego = homogeneous(inputs['raw.ego_to_world'][drive])             # 13 frames
+    world_from_cam = invert_transform(homogeneous(inputs['raw.T_cam_world'][drive]))
+    targets = clip_targets(world_from_ego, world_from_cam,
+                           inputs['intrinsics'][drive].astype(np.float64),
+                           inputs['depths'][drive].astype(np.float64) / 0.1)
+    np.testing.assert_array_equal(targets['point_masks'], inputs['point_masks'][drive])
+    # every pixel, invalid ones included (they hold the camera centre, as officially)
+    np.testing.assert_allclose(targets['points_in_ego_n'], inputs['points_in_ego_n'][drive],
+                               atol=1.35e-6, rtol=0)
+    # future translations reach 4.8 units, where one float32 ulp is 4.8e-7
+    for key, atol in (('ego_past_to_ego_curr', 2.0e-7), ('future_ego_n_to_ego_curr', 4.8e-7),
+                      ('ego_n_to_ego_first', 2.0e-7)):
+        np.testing.assert_allclose(targets[key], inputs[key][drive], atol=atol, rtol=0,
+                                   err_msg=key)
+    np.testing.assert_array_equal(targets['depths'], inputs['depths'][drive])
+    velocity = inputs['raw.ego_velocity'][drive]                       # (right, forward)
+    accel = inputs['raw.ego_acceleration'][drive]
+    command = int(np.argmax(inputs['raw.driving_command'][drive]))    # NAVSIM order
+    status = np.stack([ego_status_target((velocity[t, 1], -velocity[t, 0]),
+                                         (accel[t, 1], -accel[t, 0]), command, 'navsim')
+                       for t in range(5)])
+    np.testing.assert_array_equal(status, inputs['ego_status'][drive])
+
+
+def test_clean_depth_drops_what_the_official_loader_treats_as_invalid():
+    depth = np.array([np.nan, np.inf, -1.0, 0.5, 1.0, 42.0, 150.0, 151.0])
+    np.testing.assert_array_equal(clean_depth(depth), [0, 0, 0, 0, 1.0, 42.0, 150.0, 0])
+
+
+def test_unproject_uses_integer_pixels_and_projection_inverts_it():
+    k = np.array([[50.0, 0, 20.3], [0, 40.0, 11.7], [0, 0, 1]])
+    depth = np.zeros((24, 40))
+    depth[5, 7] = 10.0
+    cam = unproject(depth, k)
+    np.testing.assert_allclose(cam[5, 7], [(7 - 20.3) * 10 / 50, (5 - 11.7) * 10 / 40, 10.0])
+    assert np.all(cam[0, 0] == 0)                                 # d = 0: the camera centre
+    # a point projected to its nearest pixel and unprojected lands on that pixel's ray
+    point = np.array([[1.234, -0.567, 12.0]])
+    sparse = project_to_depth(point, k, 24, 40)
+    v, u = np.argwhere(sparse > 0)[0]
+    assert (u, v) == (round(50 * 1.234 / 12 + 20.3), round(40 * -0.567 / 12 + 11.7))
+    assert sparse[v, u] == 12.0
+
+
+def test_projection_keeps_the_closest_point_and_drops_invalid_depths():
+    k = np.array([[10.0, 0, 4.0], [0, 10.0, 4.0], [0, 0, 1]])
+    points = np.array([[0.0, 0.0, 5.0], [0.0, 0.0, 3.0], [0.0, 0.0, 0.5], [0.0, 0.0, 200.0],
+                       [0.0, 0.0, -4.0], [10.0, 0.0, 2.0], [np.nan, 0.0, 2.0]])
+    depth = project_to_depth(points, k, 8, 8)
+    assert depth[4, 4] == 3.0 and np.count_nonzero(depth) == 1
+
+
+def test_plumb_bob_distortion_round_trips_and_changes_the_pixel():
+    d = [-0.3, 0.1, 0.001, -0.002, 0.01]
+    x = np.linspace(-0.6, 0.6, 25)
+    y = np.linspace(0.4, -0.4, 25)
+    xd, yd = distort(x, y, d)
+    assert np.abs(xd - x).max() > 1e-2
+    xu, yu = undistort(xd, yd, d)
+    np.testing.assert_allclose(np.stack([xu, yu]), np.stack([x, y]), atol=1e-9)
+    assert distort(x, y, np.zeros(5))[0] is x                     # rectified: unchanged
+    with pytest.raises(TrainingError, match='plumb_bob'):
+        distort(x, y, [1.0, 2.0, 3.0])
+
+
+def test_resized_intrinsics_follow_the_pixel_centres_through_resize_crop_and_pad():
+    k = np.array([[100.0, 0, 79.5], [0, 100.0, 44.5], [0, 0, 1]])   # centre of 160 x 90
+    scaled = resize_intrinsics(k, (90, 160), (45, 80))
+    np.testing.assert_allclose(scaled, [[50, 0, 39.5], [0, 50, 22.0], [0, 0, 1]])
+    cropped = resize_intrinsics(k, (90, 160), (45, 80), crop_top=3, pad_top=2, pad_left=1)
+    np.testing.assert_allclose(cropped[:2, 2], [40.5, 21.0])
+
+
+def test_pose_targets_of_a_straight_drive_and_of_a_turn():
+    # ego drives along map x at 10 m/s (5 m per 0.5 s frame), base_link FLU
+    poses = np.stack([transform_matrix([5.0 * i, 0.0, 0.0], np.eye(3)) for i in range(10)])
+    out = pose_targets(ego_rdf(poses), frames=2)
+    # previous origin 5 m behind: RDF z = -5 m -> -0.5 model units
+    np.testing.assert_allclose(out['ego_past_to_ego_curr'][1][:3, 3], [0, 0, -0.5], atol=1e-7)
+    np.testing.assert_allclose(out['ego_past_to_ego_curr'][0], np.eye(4))
+    np.testing.assert_allclose(out['future_ego_n_to_ego_curr'][1, 7][:3, 3], [0, 0, 4.0],
+                               atol=1e-6)
+    # a left turn: the future origin is to the left (RDF x < 0), heading atan2(R02, R22) < 0
+    yaw = Rotation.from_euler('z', 30, degrees=True).as_matrix()
+    turn = np.stack([transform_matrix([0, 0, 0], np.eye(3))] * 2
+                    + [transform_matrix([5.0, 3.0, 0.0], yaw)] * 8)
+    future = pose_targets(ego_rdf(turn), frames=2)['future_ego_n_to_ego_curr'][1, 0]
+    assert future[0, 3] == pytest.approx(-0.3) and future[2, 3] == pytest.approx(0.5)
+    assert math.atan2(future[0, 2], future[2, 2]) == pytest.approx(-math.radians(30), abs=1e-6)
+    with pytest.raises(TrainingError, match='needs 10 ego poses'):
+        pose_targets(ego_rdf(poses[:9]), frames=2)
