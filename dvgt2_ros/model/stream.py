@@ -240,14 +240,7 @@ class DVGT2Stream:
             status = torch.as_tensor(np.asarray(frame.ego_status, dtype=np.float32),
                                      device=self.device)[None]
         traj_noise, pose_noise = self._noise()
-        with torch.inference_mode(), self._autocast():
-            if self.options.mode == 'batch':
-                raw = self._batch_step(images, status, traj_noise, pose_noise)
-            else:
-                raw = self.model.stream_step(images[None], self.state, status, traj_noise,
-                                             pose_noise)
-                raw = {k: v[0] if isinstance(v, torch.Tensor) else [t[0] for t in v]
-                       for k, v in raw.items()}
+        raw = self._forward(images, status, traj_noise, pose_noise)
         marks.append(('model', self._clock()))
         result = self._postprocess(raw, colors, frame.stamp_ns)
         marks.append(('postprocess', time.perf_counter()))
@@ -257,6 +250,26 @@ class DVGT2Stream:
         return result
 
     # ------------------------------------------------------------------------------------------
+    def _forward(self, images: torch.Tensor, status: torch.Tensor | None,
+                 traj_noise: torch.Tensor | None, pose_noise: torch.Tensor | None) -> dict:
+        """Run the model part of a step (other back ends, e.g. export.OnnxStream, replace it).
+
+        Args:
+            images: [V, 3, H, W] on the device; status [1, 8] or None; noise [1, A, 8, 2] and
+                [1, A, 3] or None (zeros).
+
+        Returns:
+            The newest frame's raw outputs: 'points' [V, H, W, 3], 'points_conf' [V, H, W]
+            and the DIFF_KEYS lists of [A, ...] (model units); the state is advanced.
+        """
+        with torch.inference_mode(), self._autocast():
+            if self.options.mode == 'batch':
+                return self._batch_step(images, status, traj_noise, pose_noise)
+            raw = self.model.stream_step(images[None], self.state, status, traj_noise,
+                                         pose_noise)
+            return {k: v[0] if isinstance(v, torch.Tensor) else [t[0] for t in v]
+                    for k, v in raw.items()}
+
     def _prepare(self, images, colors: np.ndarray | None) -> tuple[torch.Tensor, np.ndarray]:
         if isinstance(images, torch.Tensor):
             if images.dim() != 4 or images.shape[1] != 3:
