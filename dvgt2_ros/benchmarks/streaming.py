@@ -19,10 +19,13 @@ is one JSON object: per mode, per-frame lists latency_ms, peak_bytes, cache_byte
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 import platform
 import statistics
 import sys
+import tempfile
 import time
+from typing import Callable
 
 from dvgt2_ros.benchmarks.common import add_model_arguments, benchmark_parser, model_config
 from dvgt2_ros.benchmarks.common import print_record
@@ -34,6 +37,7 @@ from dvgt2_ros.model.weights import load_model
 import torch
 
 PROG = 'benchmark_streaming'
+BACKENDS = ('torch', 'onnxruntime')
 CHECKPOINTS = (16, 32, 64, 128)
 
 
@@ -50,14 +54,31 @@ def frame_flops(config, mode: str, t: int, args) -> float:
     return estimate_frame_flops(config, args.views, args.height, args.width, **kw)['total']
 
 
-def run_mode(model, mode: str, frames: int, clip: torch.Tensor, args) -> dict:
-    """Latency (median over repeats), peak and cache bytes for every frame of one mode."""
+def rss_bytes() -> int:
+    """Resident set size of this process now (bytes; /proc/self/status VmRSS)."""
+    with open('/proc/self/status', encoding='ascii') as f:
+        for line in f:
+            if line.startswith('VmRSS:'):
+                return int(line.split()[1]) * 1024
+    return 0
+
+
+def run_mode(model, mode: str, frames: int, clip: torch.Tensor, args,
+             make_stream: Callable[[], DVGT2Stream] | None = None) -> dict:
+    """Latency (median over repeats), peak and cache bytes for every frame of one mode.
+
+    `make_stream` builds the stream (default: a DVGT2Stream of `model` in `mode`); another
+    back end (export.OnnxStream) has native memory that the tensor tracker cannot see, so the
+    process RSS after every step is recorded too.
+    """
     device = torch.device(args.device)
     limit = args.batch_max_frames if mode == 'batch' else frames
+    make_stream = make_stream or (lambda: DVGT2Stream(model, StreamOptions(
+        mode=mode, window=args.window, device=args.device, dtype=args.dtype)))
+    native = not isinstance(model, torch.nn.Module)
     latencies: list[list[float]] = []
     for _ in range(args.batch_repeats if mode == 'batch' else args.repeats):
-        stream = DVGT2Stream(model, StreamOptions(mode=mode, window=args.window,
-                                                  device=args.device, dtype=args.dtype))
+        stream = make_stream()
         times = []
         for t in range(min(frames, limit)):
             if device.type == 'cuda':
@@ -72,13 +93,16 @@ def run_mode(model, mode: str, frames: int, clip: torch.Tensor, args) -> dict:
         latencies.append(times)
     done = min(len(t) for t in latencies)
     latency = [statistics.median(run[t] for run in latencies) for t in range(done)]
-    stream = DVGT2Stream(model, StreamOptions(mode=mode, window=args.window, device=args.device,
-                                              dtype=args.dtype))
-    peaks, caches = [], []
-    weights = sum(p.nbytes for p in model.parameters()) + sum(b.nbytes for b in model.buffers())
+    stream = make_stream()
+    peaks, caches, rss = [], [], []
+    weights = 0 if native else (sum(p.nbytes for p in model.parameters())
+                                + sum(b.nbytes for b in model.buffers()))
     for t in range(done):
         held = stream.cache_bytes
-        if device.type == 'cuda':
+        if native:                       # onnxruntime's arena: the RSS is what there is
+            stream.step(Frame(images=clip[t % len(clip)]))
+            peaks.append(0)
+        elif device.type == 'cuda':
             torch.cuda.reset_peak_memory_stats(device)
             stream.step(Frame(images=clip[t % len(clip)]))
             peaks.append(int(torch.cuda.max_memory_allocated(device) - weights))
@@ -87,10 +111,43 @@ def run_mode(model, mode: str, frames: int, clip: torch.Tensor, args) -> dict:
                 stream.step(Frame(images=clip[t % len(clip)]))
             peaks.append(int(held + tracker.peak_bytes))
         caches.append(int(stream.cache_bytes))
+        rss.append(rss_bytes())
     config = model.config
     return {'latency_ms': [round(x, 3) for x in latency], 'peak_bytes': peaks,
-            'cache_bytes': caches,
+            'cache_bytes': caches, 'rss_bytes': rss,
             'flops': [frame_flops(config, mode, t, args) for t in range(done)]}
+
+
+def onnx_stream_factory(model, args) -> Callable[[], DVGT2Stream]:
+    """Export `model`'s window step once (temporary file) and return an OnnxStream maker.
+
+    onnxruntime gets torch's thread count and no spinning, so neither side takes idle cores.
+    """
+    import onnxruntime
+    from dvgt2_ros.export import export_step, OnnxStream, StepLayout
+    from dvgt2_ros.export.metadata import untrained_provenance
+    folder = tempfile.mkdtemp(prefix='dvgt2-benchmark-')
+    path = Path(folder) / 'step.onnx'
+    layout = StepLayout(model.config, args.views, args.height, args.width, args.window)
+    export_step(model.cpu(), layout, path, untrained_provenance(0))
+    options = onnxruntime.SessionOptions()
+    options.intra_op_num_threads = torch.get_num_threads()
+    options.add_session_config_entry('session.intra_op.allow_spinning', '0')
+    return lambda: OnnxStream(path, StreamOptions(window=args.window, device=args.device),
+                              session_options=options)
+
+
+def backend_ratios(results: dict, window: int) -> dict:
+    """Compare onnxruntime with torch in window mode: latency and memory over frames >= W."""
+    torch_run, onnx_run = results.get('window'), results.get('window_onnxruntime')
+    if not torch_run or not onnx_run:
+        return {}
+    steady = slice(window, min(len(torch_run['latency_ms']), len(onnx_run['latency_ms'])))
+    return {
+        'latency_median': round(statistics.median(onnx_run['latency_ms'][steady])
+                                / statistics.median(torch_run['latency_ms'][steady]), 4),
+        'rss_last': round(onnx_run['rss_bytes'][-1] / torch_run['rss_bytes'][-1], 4),
+        'cache_bytes': round(onnx_run['cache_bytes'][-1] / torch_run['cache_bytes'][-1], 4)}
 
 
 def ratios(results: dict) -> dict:
@@ -143,6 +200,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--window', type=int, default=4)
     parser.add_argument('--modes', default='window,full_history,batch',
                         help=f'comma-separated subset of {",".join(MODES)}')
+    parser.add_argument('--backend', default='torch',
+                        help='comma-separated subset of torch,onnxruntime; onnxruntime runs the '
+                             'window mode of the same weights exported by export_onnx')
     parser.add_argument('--repeats', type=int, default=3, help='timing runs (median)')
     parser.add_argument('--batch-max-frames', type=int, default=32,
                         help='batch mode recomputes everything, so it stops here')
@@ -170,6 +230,9 @@ def _run(args: argparse.Namespace) -> int:
     unknown = sorted(set(modes) - set(MODES))
     if unknown:
         raise UsageError(f'unknown modes {unknown}; choose from {MODES}')
+    backends = [b for b in args.backend.split(',') if b]
+    if not backends or set(backends) - set(BACKENDS):
+        raise UsageError(f'--backend must list some of {BACKENDS}, got {args.backend!r}')
     if args.threads:
         torch.set_num_threads(args.threads)
     config = model_config(args)
@@ -177,16 +240,25 @@ def _run(args: argparse.Namespace) -> int:
     generator = torch.Generator().manual_seed(0)
     clip = torch.rand(8, args.views, 3, args.height, args.width, generator=generator)
     results = {}
-    for mode in modes:
+    runs = [(mode, mode, None) for mode in modes] if 'torch' in backends else []
+    if 'onnxruntime' in backends:
+        runs.append(('window_onnxruntime', 'window', onnx_stream_factory(model, args)))
+    for name, mode, make_stream in runs:
         started = time.perf_counter()
-        results[mode] = run_mode(model, mode, args.frames, clip, args)
-        data = results[mode]
+        stream_model = make_stream().model if make_stream else model
+        results[name] = run_mode(stream_model, mode, args.frames, clip, args, make_stream)
+        data = results[name]
         elapsed = time.perf_counter() - started
-        print(f'{mode:>12}: {len(data["latency_ms"])} frames in {elapsed:.0f}'
+        print(f'{name:>12}: {len(data["latency_ms"])} frames in {elapsed:.0f}'
               f' s; latency t=1 {data["latency_ms"][0]:.1f} ms, last '
               f'{data["latency_ms"][-1]:.1f} ms; peak last {data["peak_bytes"][-1] / 2**20:.1f} '
               f'MiB; state last {data["cache_bytes"][-1] / 2**20:.2f} MiB', flush=True)
     summary = ratios(results)
+    backend_ratio = backend_ratios(results, args.window)
+    if backend_ratio:
+        print(f'onnxruntime / torch (window mode, frames >= W): latency '
+              f'{backend_ratio["latency_median"]:.3f}; RSS after the last frame '
+              f'{backend_ratio["rss_last"]:.3f}; state bytes {backend_ratio["cache_bytes"]:.3f}')
     for t, r in summary.items():
         print(f'window/full_history at T={t}: latency {r["latency"]:.3f}, peak memory '
               f'{r["peak_bytes"]:.3f}, cache {r["cache_bytes"]:.3f}')
@@ -202,7 +274,8 @@ def _run(args: argparse.Namespace) -> int:
     record = {'benchmark': 'streaming', 'preset': config.name, 'views': args.views,
               'height': args.height, 'width': args.width, 'W': args.window,
               'dtype': args.dtype, 'repeats': args.repeats, 'machine': machine,
-              'ratio_window_over_full_history': summary, **results}
+              'backends': backends, 'ratio_window_over_full_history': summary,
+              'ratio_onnxruntime_over_torch': backend_ratio, **results}
     print_record(record, args.json_out)
     return 0
 

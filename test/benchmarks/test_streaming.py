@@ -6,6 +6,8 @@ Timings are never asserted; what is checked are deterministic facts of the outpu
 structure, the analytic FLOPs, and the memory behaviour of the three modes.
 """
 
+import json
+
 from dvgt2_ros.benchmarks import streaming
 
 
@@ -33,3 +35,21 @@ def test_streaming_benchmark_output(last_json, tmp_path):
 def test_unknown_mode_is_a_usage_error(capsys):
     assert streaming.main(['--modes', 'window,sideways']) == 2
     assert "benchmark_streaming: error: unknown modes ['sideways']" in capsys.readouterr().err
+
+
+def test_onnxruntime_backend_runs_the_same_window_with_constant_state(capsys):
+    rc = streaming.main(['--preset', 'tiny', '--frames', '6', '--views', '2', '--height', '32',
+                         '--width', '48', '--window', '2', '--modes', 'window', '--backend',
+                         'torch,onnxruntime', '--repeats', '1'])
+    assert rc == 0
+    record = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert record['backends'] == ['torch', 'onnxruntime']
+    torch_run, onnx_run = record['window'], record['window_onnxruntime']
+    assert len(torch_run['latency_ms']) == len(onnx_run['latency_ms']) == 6
+    # the state is the same W-frame ring in both, constant from frame W on
+    assert onnx_run['cache_bytes'] == torch_run['cache_bytes']
+    assert len(set(onnx_run['cache_bytes'][1:])) == 1
+    assert len(onnx_run['rss_bytes']) == 6 and all(b > 0 for b in onnx_run['rss_bytes'])
+    assert set(record['ratio_onnxruntime_over_torch']) == {'latency_median', 'rss_last',
+                                                           'cache_bytes'}
+    assert record['ratio_onnxruntime_over_torch']['cache_bytes'] == 1.0
