@@ -13,7 +13,12 @@ before it, on CUDA torch.cuda.max_memory_allocated minus the weights. Cache byte
 state after the step (K/V cache, ego window, batch-mode history). The last line of the output
 is one JSON object: per mode, per-frame lists latency_ms, peak_bytes, cache_bytes (+ flops).
 
+`--backend torch,onnxruntime` adds the window mode of the same weights exported as one ONNX
+step (export_onnx) and run by onnxruntime; the two window streams are timed frame by frame in
+alternation, so their ratio is measured under the same machine state.
+
     benchmark_streaming --preset tiny --frames 128 --views 6 --modes window,full_history,batch
+    benchmark_streaming --preset tiny --frames 32 --modes window --backend torch,onnxruntime
 """
 
 from __future__ import annotations
@@ -63,36 +68,57 @@ def rss_bytes() -> int:
     return 0
 
 
+def time_streams(makers: dict[str, Callable[[], DVGT2Stream]], frames: int,
+                 clip: torch.Tensor, args, repeats: int) -> dict[str, list[float]]:
+    """Median latency (ms) per frame of each stream over `repeats` runs of `frames` frames.
+
+    With several streams their steps alternate frame by frame, so that a change in the load of
+    a shared machine falls on all of them alike and their ratio stays meaningful.
+    """
+    device = torch.device(args.device)
+    runs: dict[str, list[list[float]]] = {name: [] for name in makers}
+    for _ in range(repeats):
+        streams = {name: make() for name, make in makers.items()}
+        times: dict[str, list[float]] = {name: [] for name in makers}
+        for t in range(frames):
+            for name, stream in streams.items():
+                if device.type == 'cuda':
+                    torch.cuda.synchronize(device)
+                start = time.perf_counter()
+                stream.step(Frame(images=clip[t % len(clip)]))
+                if device.type == 'cuda':
+                    torch.cuda.synchronize(device)
+                times[name].append(1000.0 * (time.perf_counter() - start))
+            if args.time_limit and max(sum(v) for v in times.values()) / 1000.0 > args.time_limit:
+                break
+        for name in makers:
+            runs[name].append(times[name])
+    out = {}
+    for name, measured in runs.items():
+        done = min(len(run) for run in measured)
+        out[name] = [statistics.median(run[t] for run in measured) for t in range(done)]
+    return out
+
+
 def run_mode(model, mode: str, frames: int, clip: torch.Tensor, args,
-             make_stream: Callable[[], DVGT2Stream] | None = None) -> dict:
+             make_stream: Callable[[], DVGT2Stream] | None = None,
+             latency: list[float] | None = None) -> dict:
     """Latency (median over repeats), peak and cache bytes for every frame of one mode.
 
     `make_stream` builds the stream (default: a DVGT2Stream of `model` in `mode`); another
     back end (export.OnnxStream) has native memory that the tensor tracker cannot see, so the
-    process RSS after every step is recorded too.
+    process RSS after every step is recorded too. `latency`: already measured (time_streams).
     """
     device = torch.device(args.device)
     limit = args.batch_max_frames if mode == 'batch' else frames
     make_stream = make_stream or (lambda: DVGT2Stream(model, StreamOptions(
         mode=mode, window=args.window, device=args.device, dtype=args.dtype)))
     native = not isinstance(model, torch.nn.Module)
-    latencies: list[list[float]] = []
-    for _ in range(args.batch_repeats if mode == 'batch' else args.repeats):
-        stream = make_stream()
-        times = []
-        for t in range(min(frames, limit)):
-            if device.type == 'cuda':
-                torch.cuda.synchronize(device)
-            start = time.perf_counter()
-            stream.step(Frame(images=clip[t % len(clip)]))
-            if device.type == 'cuda':
-                torch.cuda.synchronize(device)
-            times.append(1000.0 * (time.perf_counter() - start))
-            if args.time_limit and sum(times) / 1000.0 > args.time_limit:
-                break
-        latencies.append(times)
-    done = min(len(t) for t in latencies)
-    latency = [statistics.median(run[t] for run in latencies) for t in range(done)]
+    if latency is None:
+        repeats = args.batch_repeats if mode == 'batch' else args.repeats
+        latency = time_streams({mode: make_stream}, min(frames, limit), clip, args,
+                               repeats)[mode]
+    done = len(latency)
     stream = make_stream()
     peaks, caches, rss = [], [], []
     weights = 0 if native else (sum(p.nbytes for p in model.parameters())
@@ -240,13 +266,19 @@ def _run(args: argparse.Namespace) -> int:
     generator = torch.Generator().manual_seed(0)
     clip = torch.rand(8, args.views, 3, args.height, args.width, generator=generator)
     results = {}
-    runs = [(mode, mode, None) for mode in modes] if 'torch' in backends else []
+    runs = [(mode, mode, None, model) for mode in modes] if 'torch' in backends else []
+    interleaved: dict[str, list[float]] = {}
     if 'onnxruntime' in backends:
-        runs.append(('window_onnxruntime', 'window', onnx_stream_factory(model, args)))
-    for name, mode, make_stream in runs:
+        make_onnx = onnx_stream_factory(model, args)
+        runs.append(('window_onnxruntime', 'window', make_onnx, make_onnx().model))
+        if 'torch' in backends:         # time the two window streams side by side
+            interleaved = time_streams({'window': lambda: DVGT2Stream(model, StreamOptions(
+                window=args.window, device=args.device, dtype=args.dtype)),
+                'window_onnxruntime': make_onnx}, args.frames, clip, args, args.repeats)
+    for name, mode, make_stream, stream_model in runs:
         started = time.perf_counter()
-        stream_model = make_stream().model if make_stream else model
-        results[name] = run_mode(stream_model, mode, args.frames, clip, args, make_stream)
+        results[name] = run_mode(stream_model, mode, args.frames, clip, args, make_stream,
+                                 interleaved.get(name))
         data = results[name]
         elapsed = time.perf_counter() - started
         print(f'{name:>12}: {len(data["latency_ms"])} frames in {elapsed:.0f}'
