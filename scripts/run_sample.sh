@@ -3,23 +3,29 @@
 # SPDX-License-Identifier: Apache-2.0
 #
 # The main job on the bundled default, offline: set up (idempotent), generate a small synthetic
-# scene in real nuScenes format, convert it to a rosbag2 (MCAP), play it through dvgt2_node and
-# print what arrives on /dvgt2/trajectory and /dvgt2/ego_motion.
+# scene in real nuScenes format, convert it to a rosbag2 (MCAP), play it through dvgt2_node with
+# closed-loop pacing (each camera set waits for the node's result of the previous one, so no
+# frame is dropped however busy the machine is), print what arrives on /dvgt2/trajectory and
+# /dvgt2/ego_motion, record the node's outputs and render them:
+#   output/sample/preview.png   bird's-eye view of points, ego path, trajectory, candidates,
+#                               ground truth and the six cameras
+#   output/sample/preview.gif   the same over every frame
 #
 #   scripts/run_sample.sh                          untrained tiny model (no checkpoint needed)
 #   DVGT2_CHECKPOINT=/path/dvgt2.pt scripts/run_sample.sh
 #
 # Environment: DVGT2_SAMPLE_DIR (default output/sample), DVGT2_FRAMES (key frames, default 8),
-# DVGT2_RATE (playback rate, default 0.3: the tiny model needs ~1.3 s per 6-camera frame on a
-# 2-core CPU, so real time would drop frames), ROS_DOMAIN_ID (default 37).
+# DVGT2_PACE_TIMEOUT (longest wait in s for one result before failing, default 60),
+# ROS_DOMAIN_ID (default 37).
 set -Eeuo pipefail
 
 ROOT=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 OUT=${DVGT2_SAMPLE_DIR:-$ROOT/output/sample}
 FRAMES=${DVGT2_FRAMES:-8}
-RATE=${DVGT2_RATE:-0.3}
+PACE_TIMEOUT=${DVGT2_PACE_TIMEOUT:-60}
 STEP='start'
 step() { STEP=$1; echo "==> [sample] $1"; }
+fail() { echo "run_sample.sh: FAILED during step: $STEP: $*" >&2; exit 1; }
 trap 'echo "run_sample.sh: FAILED during step: $STEP" >&2' ERR
 
 "$ROOT/scripts/setup.sh"
@@ -38,6 +44,11 @@ step "convert it to a rosbag2 in $OUT/bags"
 "$(exe nuscenes_to_bag)" --dataroot "$OUT/nuscenes" --version v1.0-mini --out "$OUT/bags" \
   --overwrite --no-progress
 BAG=$OUT/bags/scene-0103
+CAMERAS=(/cam_front/image_rect/compressed /cam_front_right/image_rect/compressed
+         /cam_front_left/image_rect/compressed /cam_back/image_rect/compressed
+         /cam_back_right/image_rect/compressed /cam_back_left/image_rect/compressed)
+OUTPUTS=(/dvgt2/points /dvgt2/ego_motion /dvgt2/odom /dvgt2/trajectory
+         /dvgt2/trajectory_candidates)
 
 step "start dvgt2_node (config/nuscenes.yaml, use_sim_time) -> $OUT/node.log"
 node_args=(--ros-args --params-file "$ROOT/install/dvgt2_ros/share/dvgt2_ros/config/nuscenes.yaml"
@@ -45,25 +56,46 @@ node_args=(--ros-args --params-file "$ROOT/install/dvgt2_ros/share/dvgt2_ros/con
 [[ -n ${DVGT2_CHECKPOINT:-} ]] && node_args+=(-p "checkpoint:=$DVGT2_CHECKPOINT")
 "$(exe dvgt2_node)" "${node_args[@]}" > "$OUT/node.log" 2>&1 &
 NODE_PID=$!
-"$(exe dvgt2_echo)" --count "$FRAMES" --timeout 300 | tee "$OUT/trajectory.txt" &
-ECHO_PID=$!
-cleanup() { kill -INT "$NODE_PID" "$ECHO_PID" 2>/dev/null || true; wait "$NODE_PID" 2>/dev/null || true; }
+ECHO_PID=
+cleanup() {
+  kill -INT "$NODE_PID" ${ECHO_PID:+"$ECHO_PID"} 2>/dev/null || true
+  wait "$NODE_PID" 2>/dev/null || true
+}
 trap cleanup EXIT
-for _ in $(seq 1 120); do grep -q 'DVGT-2 ready' "$OUT/node.log" && break; sleep 0.5; done
-grep -q 'DVGT-2 ready' "$OUT/node.log" || { cat "$OUT/node.log"; echo 'dvgt2_node did not start' >&2; false; }
+# fail fast: the node exiting (bad parameter, checkpoint) ends the wait at once
+for _ in $(seq 1 240); do
+  grep -q 'DVGT-2 ready' "$OUT/node.log" && break
+  kill -0 "$NODE_PID" 2>/dev/null || { cat "$OUT/node.log"; fail 'dvgt2_node exited while starting'; }
+  sleep 0.5
+done
+grep -q 'DVGT-2 ready' "$OUT/node.log" || { cat "$OUT/node.log"; fail 'dvgt2_node did not start within 120 s'; }
+"$(exe dvgt2_echo)" --count "$FRAMES" --timeout 3600 | tee "$OUT/trajectory.txt" &
+ECHO_PID=$!
 
-step "play the bag at rate $RATE (cameras, ego status; /tf needs tf2_msgs, absent from pip ROS)"
-"$(exe play_bag)" "$BAG" --rate "$RATE" --wait-for-subscribers 1 --wait-timeout 60 \
-  --topics /cam_front/image_rect/compressed /cam_front_right/image_rect/compressed \
-  /cam_front_left/image_rect/compressed /cam_back/image_rect/compressed \
-  /cam_back_right/image_rect/compressed /cam_back_left/image_rect/compressed \
-  /ego/odom /ego/accel /ego/command
+step "play the bag through the node, paced by its results; record its outputs in $OUT/results"
+# Closed loop: each /cam_front message (the start of a camera set) waits until the node has
+# published the trajectory of the previous set; a node that dies ends playback within 2 s and
+# a result missing for DVGT2_PACE_TIMEOUT s fails the run. /tf needs tf2_msgs (absent from pip ROS).
+"$(exe play_bag)" "$BAG" --wait-for-subscribers 1 --wait-all-topics --wait-timeout 120 --delay 2 \
+  --topics "${CAMERAS[@]}" /ego/odom /ego/accel /ego/command \
+  --pace-topic /cam_front/image_rect/compressed --pace-result /dvgt2/trajectory \
+  --pace-timeout "$PACE_TIMEOUT" --pace-strict \
+  --record "$OUT/results" --record-topics "${OUTPUTS[@]}" --overwrite \
+  || { tail -n 30 "$OUT/node.log"; fail 'playback failed (see the node log above)'; }
 
-step "wait for $FRAMES trajectories on /dvgt2/trajectory"
-wait "$ECHO_PID"
+step "wait for the $FRAMES trajectories on /dvgt2/trajectory"
+for _ in $(seq 1 40); do kill -0 "$ECHO_PID" 2>/dev/null || break; sleep 0.25; done
+kill -INT "$ECHO_PID" 2>/dev/null || true
+wait "$ECHO_PID" || true
+ECHO_PID=
 received=$(grep -c ' trajectory ' "$OUT/trajectory.txt" || true)
 kill -INT "$NODE_PID"; wait "$NODE_PID" || true
 trap - EXIT
 echo "--- dvgt2_node log ---"; cat "$OUT/node.log"
-echo "==> [sample] done: $received/$FRAMES trajectories received (saved in $OUT/trajectory.txt)"
-[[ $received -eq $FRAMES ]]
+[[ $received -eq $FRAMES ]] || fail "$received/$FRAMES trajectories received"
+
+step "render $OUT/preview.png and $OUT/preview.gif"
+"$(exe render_results)" "$OUT/results" --source "$BAG" --out "$OUT/preview.png" \
+  --out "$OUT/preview.gif" --overwrite
+echo "==> [sample] done: $received/$FRAMES trajectories received (saved in $OUT/trajectory.txt);" \
+  "look at $OUT/preview.png"

@@ -4,11 +4,28 @@
 
 Stages, timed with the node's real code on synthetic camera frames (smooth JPEGs of the real
 sizes): sync (one message per camera through ApproximateTimeSync and the rate sampler),
-decode + resize (the pipeline's thread pool, both resize backends), stack (uint8 views -> the
-model tensor), cloud (pointmaps -> PointCloud2 buffer), messages (every output message built)
-and publish (rclpy publish of all outputs, with a subscriber on each so they are serialised
-and delivered). Rigs: 6 cameras 1600x900 (nuScenes) and 8 cameras 1920x1080 (nuPlan).
-The model's output is a fixed synthetic FrameResult, so the numbers exclude inference.
+decode + resize (the pipeline's thread pool), stack (uint8 views -> the model tensor), cloud
+(pointmaps -> PointCloud2 buffer), messages (every output message built) and publish (rclpy
+publish of all outputs, with a subscriber on each so they are serialised and delivered). Rigs:
+6 cameras 1600x900 (nuScenes) and 8 cameras 1920x1080 (nuPlan). The model's output is a fixed
+synthetic FrameResult, so the numbers exclude inference.
+
+Decode paths (`PATHS`), timed in one run so that their ratio is measured on the same machine
+state, interleaved repeat by repeat: `exact` (Pillow full decode + Pillow bicubic, bit-exact
+with the official loader), `torch` (Pillow full decode + torch antialiased bicubic) and `fast`
+(libjpeg-turbo DCT-domain scaled decode + Pillow bicubic, the default).
+
+`--model-widths 512,320,256` also times the untrained default (the tiny preset, random weights,
+6 views) at each model input width, the widths interleaved step by step: model ms per frame
+(wall, and process CPU time per torch thread, which is what the wall time is on otherwise idle
+cores) and the whole per-frame time with the fast node path,
+against the 500 ms a 2 Hz output allows; that measurement chose `UNTRAINED_IMAGE_WIDTH`.
+
+`--fidelity` measures what the fast path changes (no timing): the sample scene (8 frames,
+6 x 1600x900 JPEGs) streamed through the node's pipeline once per path with the same model,
+the golden tiny model (official weights, `--golden` or $DVGT2_GOLDEN_DIR) and the untrained
+default; it reports the model input difference (in 1/255 steps) and the largest and median
+|difference| of the points and of the selected trajectory, in metres.
 Prints a table and, last, one JSON line.
 """
 
@@ -24,10 +41,11 @@ import time
 import types
 
 from dvgt2_ros.benchmarks.common import benchmark_parser, print_record
-from dvgt2_ros.cli import run_main
+from dvgt2_ros.cli import run_main, UsageError
 from dvgt2_ros.model.config import DVGT2Config
-from dvgt2_ros.model.preprocess import padded_uint8, to_model_tensor
-from dvgt2_ros.model.stream import FrameResult, StreamOptions
+from dvgt2_ros.model.preprocess import padded_uint8, TARGET_SIZE, target_size, to_model_tensor
+from dvgt2_ros.model.stream import DVGT2Stream, Frame, FrameResult, StreamOptions
+from dvgt2_ros.model.weights import load_model
 from dvgt2_ros.runtime.clouds import build_cloud, CloudFilter
 from dvgt2_ros.runtime.images import CompressedImage
 from dvgt2_ros.runtime.pipeline import FramePipeline, PipelineOptions, PipelineResult
@@ -38,7 +56,10 @@ import torch
 
 PROG = 'benchmark_node'
 RIGS = {'nuscenes_6x1600x900': (6, 1600, 900), 'nuplan_8x1920x1080': (8, 1920, 1080)}
-MODEL_HW = (288, 512)
+#: decode path -> (jpeg_decoder, resize_backend)
+PATHS = {'exact': ('pil', 'pil'), 'torch': ('pil', 'torch'), 'fast': ('scaled', 'pil')}
+#: a 2 Hz output leaves this much per frame
+BUDGET_2HZ_MS = 500.0
 
 
 def camera_jpeg(width: int, height: int, seed: int) -> bytes:
@@ -57,11 +78,11 @@ def camera_jpeg(width: int, height: int, seed: int) -> bytes:
 class FakeStream:
     """Stands in for DVGT2Stream: returns a fixed result, so only node code is timed."""
 
-    def __init__(self, views: int, resize_backend: str):
+    def __init__(self, views: int, resize_backend: str, model_hw: tuple[int, int] = (288, 512)):
         self.options = StreamOptions(resize_backend=resize_backend)
         self.model = types.SimpleNamespace(config=DVGT2Config.preset('tiny'))
         rng = np.random.default_rng(0)
-        h, w = MODEL_HW
+        h, w = model_hw
         depth = rng.uniform(2, 60, (views, h, w, 1)).astype(np.float32)
         rays = rng.normal(0, 1, (views, h, w, 3)).astype(np.float32)
         rays /= np.linalg.norm(rays, axis=-1, keepdims=True)
@@ -82,29 +103,41 @@ class FakeStream:
         """Nothing to reset."""
 
 
-def time_rig(name: str, views: int, width: int, height: int, backend: str, repeats: int,
-             publisher) -> dict:
-    """Median ms of every stage for one rig and resize backend."""
-    payloads = [CompressedImage('jpeg', camera_jpeg(width, height, i)) for i in range(views)]
-    stream = FakeStream(views, backend)
-    pipeline = FramePipeline(stream, [f'cam{i}' for i in range(views)],
-                             PipelineOptions(model_rate_hz=0.0))
-    stages: dict[str, list[float]] = {k: [] for k in (
-        'sync', 'decode_resize', 'stack', 'cloud', 'messages', 'publish')}
-    from dvgt2_ros.ros import messages as ros_messages
-    frames = ros_messages.FrameIds()
-    for k in range(repeats + 1):
+STAGES = ('sync', 'decode_resize', 'stack', 'cloud', 'messages', 'publish')
+
+
+class RigTimer:
+    """The node's per-frame work for one rig and decode path, one repeat at a time."""
+
+    def __init__(self, views: int, width: int, height: int, path: str, image_width: int,
+                 payloads: list):
+        decoder, backend = PATHS[path]
+        self.image_width = image_width
+        model_h, model_w = target_size(height, width, 'crop', image_width)
+        self.stream = FakeStream(views, backend, (min(model_h, model_w), model_w))
+        self.pipeline = FramePipeline(self.stream, [f'cam{i}' for i in range(views)],
+                                      PipelineOptions(model_rate_hz=0.0, jpeg_decoder=decoder,
+                                                      image_width=image_width))
+        self.payloads = payloads
+        self.stages: dict[str, list[float]] = {k: [] for k in STAGES}
+        self.repeat = 0
+        self.points = 0
+
+    def run_once(self, publisher, record: bool) -> None:
+        """Push one frame through every stage (timed when `record`)."""
+        from dvgt2_ros.ros import messages as ros_messages
+        pipeline, stream, k = self.pipeline, self.stream, self.repeat
+        self.repeat += 1
         t0 = time.perf_counter()
         synced = None
-        for i, payload in enumerate(payloads):
+        for i, payload in enumerate(self.payloads):
             synced = pipeline.add_image(i, (k + 1) * 500_000_000 + i * 1_000_000,
                                         payload) or synced
         t1 = time.perf_counter()
-        views_out = [f.result() for f in [pipeline._pool.submit(pipeline._decode_view, i, p)
-                                          for i, p in enumerate(synced.items)]]
+        views_out = [f.result() for f in pipeline.prepare(synced).futures]
         t2 = time.perf_counter()
         resized = [image for _, image in views_out]
-        colors = padded_uint8(resized)
+        colors = padded_uint8(resized, 'crop', self.image_width)
         tensor = to_model_tensor(colors)
         t3 = time.perf_counter()
         stream.result.colors = colors
@@ -114,23 +147,68 @@ def time_rig(name: str, views: int, width: int, height: int, backend: str, repea
         result = PipelineResult(synced=SyncedSet(synced.stamp_ns, synced.stamps_ns, []),
                                 frame=stream.result, cloud=cloud, reset_reason=None,
                                 timings_ms={}, warnings=[])
-        built = ros_messages.frame_messages(result, frames, 0.5)
+        built = ros_messages.frame_messages(result, ros_messages.FrameIds(), 0.5)
         t5 = time.perf_counter()
         if publisher is not None:
             publisher(built)
         t6 = time.perf_counter()
-        if k == 0:
-            continue            # warm-up (thread pool, first allocations)
-        marks = (t0, t1, t2, t3, t4, t5, t6)
-        for key, a, b in zip(stages, marks, marks[1:]):
-            stages[key].append(1000 * (b - a))
         del tensor
-    pipeline.close()
-    medians = {key: round(statistics.median(values), 2) for key, values in stages.items()}
-    medians['total'] = round(sum(medians.values()), 2)
-    medians['points_published'] = int(len(cloud))
-    medians['jpeg_kib'] = round(sum(len(p.data) for p in payloads) / views / 1024, 1)
-    return medians
+        self.points = int(len(cloud))
+        if record:
+            marks = (t0, t1, t2, t3, t4, t5, t6)
+            for key, a, b in zip(STAGES, marks, marks[1:]):
+                self.stages[key].append(1000 * (b - a))
+
+    def summary(self) -> dict:
+        """Median ms per stage, their sum, and what was published."""
+        self.pipeline.close()
+        medians = {key: round(statistics.median(v), 2) for key, v in self.stages.items()}
+        medians['total'] = round(sum(medians.values()), 2)
+        medians['points_published'] = self.points
+        medians['jpeg_kib'] = round(sum(len(p.data) for p in self.payloads)
+                                    / len(self.payloads) / 1024, 1)
+        return medians
+
+
+def time_rig(views: int, width: int, height: int, paths: list[str], repeats: int,
+             publisher, image_width: int = TARGET_SIZE) -> dict[str, dict]:
+    """Median ms of every stage for one rig, every decode path, repeats interleaved."""
+    payloads = [CompressedImage('jpeg', camera_jpeg(width, height, i)) for i in range(views)]
+    timers = {path: RigTimer(views, width, height, path, image_width, payloads)
+              for path in paths}
+    for k in range(repeats + 1):
+        for timer in timers.values():
+            timer.run_once(publisher, record=k > 0)   # k = 0: warm-up (pool, allocations)
+    return {path: timer.summary() for path, timer in timers.items()}
+
+
+def time_model_widths(widths: list[int], repeats: int, views: int = 6) -> dict[str, dict]:
+    """Tiny random-weight model ms per 6-view 1600x900 frame at each model input width.
+
+    The widths are interleaved step by step (one stream each), so that their ratios are
+    measured on the same machine state.
+    """
+    model = load_model(DVGT2Config.preset('tiny'), seed=0)
+    generator = torch.Generator().manual_seed(0)
+    runs = {}
+    for width in widths:
+        height, _ = target_size(900, 1600, 'crop', width)
+        runs[width] = (height, DVGT2Stream(model, StreamOptions()),
+                       torch.rand(views, 3, height, width, generator=generator), [], [])
+    for k in range(repeats + 2):          # two warm-up steps fill part of the window
+        for width, (_, stream, images, times, cpu) in runs.items():
+            start, start_cpu = time.perf_counter(), time.process_time()
+            stream.step(Frame(images=images, stamp_ns=k * 500_000_000))
+            if k >= 2:
+                times.append(1000 * (time.perf_counter() - start))
+                cpu.append(1000 * (time.process_time() - start_cpu))
+    # CPU time per thread: what the wall time would be on otherwise idle cores (if the threads
+    # were fully busy); it moves less with other load than the wall time does
+    return {str(width): {'model_hw': [height, width],
+                         'model_ms': round(statistics.median(times), 1),
+                         'model_cpu_per_thread_ms': round(statistics.median(cpu)
+                                                          / torch.get_num_threads(), 1)}
+            for width, (height, _, _, times, cpu) in runs.items()}
 
 
 def make_publisher():
@@ -169,34 +247,160 @@ def make_publisher():
     return publish, close, received
 
 
+def sample_frames(frames: int = 8) -> list[list[bytes]]:
+    """Return the JPEG bytes of the sample scene's key frames, [frame][camera] (nuScenes order)."""
+    import json
+    import tempfile
+    from pathlib import Path
+
+    from dvgt2_ros.bag.sample_scene import make_sample_scene
+    order = ('CAM_FRONT', 'CAM_FRONT_RIGHT', 'CAM_FRONT_LEFT', 'CAM_BACK', 'CAM_BACK_RIGHT',
+             'CAM_BACK_LEFT')
+    with tempfile.TemporaryDirectory() as tmp:
+        scene = make_sample_scene(Path(tmp) / 'nuscenes', frames=frames)
+        root = scene.dataroot
+        tables = root / scene.version
+        data = json.loads((tables / 'sample_data.json').read_text())
+        by_sample: dict[str, dict[str, bytes]] = {}
+        for row in data:
+            name = row['filename']
+            channel = next((c for c in order if f'/{c}/' in f'/{name}'), None)
+            if channel and row.get('is_key_frame', True):
+                by_sample.setdefault(row['sample_token'], {})[channel] = (
+                    root / name).read_bytes()
+        samples = {r['token']: r['timestamp'] for r in json.loads(
+            (tables / 'sample.json').read_text())}
+    ordered = sorted(by_sample, key=lambda token: samples[token])
+    return [[by_sample[token][c] for c in order] for token in ordered]
+
+
+def compare_paths(model, frames: list[list[bytes]], image_width: int) -> dict:
+    """Stream `frames` through the pipeline with the exact and the fast path; the differences."""
+    outputs = {}
+    for path in ('exact', 'fast'):
+        decoder, backend = PATHS[path]
+        pipeline = FramePipeline(DVGT2Stream(model, StreamOptions(resize_backend=backend)),
+                                 [f'cam{i}' for i in range(len(frames[0]))],
+                                 PipelineOptions(model_rate_hz=0.0, jpeg_decoder=decoder,
+                                                 image_width=image_width))
+        rows = []
+        for k, jpegs in enumerate(frames):
+            stamps = [k * 500_000_000] * len(jpegs)
+            result = pipeline.process(SyncedSet(stamps[0], stamps, [
+                CompressedImage('jpeg', data) for data in jpegs]))
+            rows.append((result.frame.colors.astype(np.int16), result.frame.points,
+                         result.frame.trajectory[:, :2]))
+        pipeline.close()
+        outputs[path] = rows
+    pixels = np.stack([abs(a[0] - b[0]) for a, b in zip(outputs['exact'], outputs['fast'])])
+    points = np.stack([np.linalg.norm(a[1] - b[1], axis=-1)
+                       for a, b in zip(outputs['exact'], outputs['fast'])])
+    ranges = np.stack([np.linalg.norm(a[1], axis=-1) for a in outputs['exact']])
+    trajectory = np.stack([np.linalg.norm(a[2] - b[2], axis=-1)
+                           for a, b in zip(outputs['exact'], outputs['fast'])])
+    return {'image_width': image_width, 'frames': len(frames),
+            'input_mean_abs_255': round(float(pixels.mean()), 3),
+            'input_max_abs_255': int(pixels.max()),
+            'input_share_differing': round(float((pixels > 0).mean()), 3),
+            'points_max_m': round(float(points.max()), 4),
+            'points_median_m': round(float(np.median(points)), 4),
+            'points_median_relative': round(float(np.median(points / np.maximum(ranges, 1e-6))),
+                                            5),
+            'trajectory_max_m': round(float(trajectory.max()), 4),
+            'trajectory_mean_m': round(float(trajectory.mean()), 4)}
+
+
+def fidelity(golden: str | None) -> dict:
+    """Fast vs exact path on the sample scene: golden tiny model and the untrained default."""
+    from pathlib import Path
+
+    from dvgt2_ros.runtime.settings import UNTRAINED_IMAGE_WIDTH
+    frames = sample_frames()
+    out = {}
+    if golden:
+        from dvgt2_ros.model.golden import build
+        out['golden_tiny/512'] = compare_paths(build(Path(golden)), frames, TARGET_SIZE)
+    untrained = load_model(DVGT2Config.preset('tiny'), seed=0)
+    out['untrained_tiny/512'] = compare_paths(untrained, frames, TARGET_SIZE)
+    out[f'untrained_tiny/{UNTRAINED_IMAGE_WIDTH}'] = compare_paths(untrained, frames,
+                                                                   UNTRAINED_IMAGE_WIDTH)
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the benchmark; print a table and one JSON line."""
     parser = benchmark_parser(PROG, __doc__)
     parser.add_argument('--repeats', type=int, default=10)
-    parser.add_argument('--backends', default='pil,torch')
+    parser.add_argument('--paths', default='exact,torch,fast',
+                        help=f'decode paths, comma-separated, of {", ".join(PATHS)}')
+    parser.add_argument('--image-width', type=int, default=TARGET_SIZE,
+                        help='model input width of the node overhead rows')
+    parser.add_argument('--model-widths', default='',
+                        help='also time the untrained tiny model at these widths (e.g. '
+                             '512,320,256) with the fast path of the 6-camera rig')
     parser.add_argument('--no-publish', action='store_true', help='skip the rclpy stage')
+    parser.add_argument('--fidelity', action='store_true',
+                        help='instead of timing: how much the fast path changes the model '
+                             'input and outputs on the sample scene')
+    parser.add_argument('--golden', default=os.environ.get('DVGT2_GOLDEN_DIR'),
+                        help='golden folder for --fidelity (default: $DVGT2_GOLDEN_DIR)')
     args = parser.parse_args(argv)
+    if args.fidelity:
+        return run_main(PROG, lambda: _fidelity(args))
     return run_main(PROG, lambda: _run(args))
 
 
+def _fidelity(args: argparse.Namespace) -> int:
+    """Print the fast-vs-exact differences and their JSON line."""
+    torch.set_num_threads(max(1, os.cpu_count() or 1))
+    results = fidelity(args.golden)
+    for key, row in results.items():
+        print(f'{key:>24}: ' + ', '.join(f'{k} {v}' for k, v in row.items()), flush=True)
+    print_record({'benchmark': 'node_fast_path_fidelity', 'unit': 'metres; input in 1/255',
+                  **results})
+    return 0
+
+
 def _run(args: argparse.Namespace) -> int:
-    """Time every rig and backend and print the record."""
+    """Time every rig and decode path (and model widths) and print the record."""
+    paths = [p for p in args.paths.split(',') if p]
+    unknown = [p for p in paths if p not in PATHS]
+    if unknown or not paths:
+        raise UsageError(f'--paths must name some of {list(PATHS)}, got {args.paths!r}')
+    widths = [int(w) for w in args.model_widths.split(',') if w]
     torch.set_num_threads(max(1, os.cpu_count() or 1))
     publish, close, received = (None, None, []) if args.no_publish else make_publisher()
-    results = {}
+    results: dict = {}
     try:
         for rig, (views, width, height) in RIGS.items():
-            for backend in args.backends.split(','):
-                key = f'{rig}/{backend}'
-                results[key] = time_rig(rig, views, width, height, backend, args.repeats,
-                                        publish)
-                print(f'{key:>32}: ' + ', '.join(f'{k} {v}' for k, v in results[key].items()),
+            for path, stages in time_rig(views, width, height, paths, args.repeats, publish,
+                                         args.image_width).items():
+                key = f'{rig}/{path}'
+                results[key] = stages
+                print(f'{key:>32}: ' + ', '.join(f'{k} {v}' for k, v in stages.items()),
                       flush=True)
+        ratios = {f'{rig}/exact_over_fast': round(results[f'{rig}/exact']['total']
+                                                  / results[f'{rig}/fast']['total'], 2)
+                  for rig in RIGS if 'exact' in paths and 'fast' in paths}
+        for key, value in ratios.items():
+            print(f'{key:>32}: {value}x', flush=True)
+        results.update(ratios)
+        if widths:
+            results['untrained_tiny_6x1600x900'] = untrained = {}
+            for width, row in time_model_widths(widths, args.repeats).items():
+                node = time_rig(6, 1600, 900, ['fast'], args.repeats, publish,
+                                int(width))['fast']['total']
+                row.update(node_fast_ms=node, frame_ms=round(row['model_ms'] + node, 1),
+                           keeps_2hz=row['model_ms'] + node <= BUDGET_2HZ_MS)
+                untrained[width] = row
+                print(f'{"untrained tiny, width " + width:>32}: ' + ', '.join(
+                    f'{k} {v}' for k, v in row.items()), flush=True)
     finally:
         if close:
             close()
     record = {'benchmark': 'node_overhead', 'cpu_count': os.cpu_count(), 'unit': 'ms per frame',
-              'goal_ms_6_cameras': 60, 'messages_received': len(received), **results}
+              'goal_ms_6_cameras': 60, 'image_width': args.image_width,
+              'messages_received': len(received), **results}
     print_record(record)
     return 0
 

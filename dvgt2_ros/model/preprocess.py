@@ -12,6 +12,9 @@ happens inside the model.
 Two entry points give the same tensor for the same pixels: `load_and_preprocess_images` reads a
 folder of frame_* sub-folders like the official loader, and `preprocess_frame` takes decoded
 uint8 camera images (what the ROS node has).
+
+The target width is 512 (the training resolution) unless a caller passes another multiple of 16
+(`width`, the node's `image_width`): the same rules then apply with `width` in place of 512.
 """
 
 from __future__ import annotations
@@ -32,14 +35,22 @@ IMAGE_SUFFIXES = ('.jpg', '.jpeg', '.png', '.bmp', '.tiff')
 RESIZE_BACKENDS = ('pil', 'torch')
 
 
-def target_size(height: int, width: int, mode: str = 'crop') -> tuple[int, int]:
-    """(new_h, new_w) before cropping/padding, exactly as the official loader computes them."""
+def target_size(height: int, width: int, mode: str = 'crop', size: int = TARGET_SIZE
+                ) -> tuple[int, int]:
+    """(new_h, new_w) before cropping/padding, exactly as the official loader computes them.
+
+    Args:
+        height: input rows.
+        width: input columns.
+        mode: 'crop' or 'pad'.
+        size: the target width (crop) or longer side (pad); 512 in the official loader.
+    """
     if mode == 'crop':
-        return round(height * (TARGET_SIZE / width) / PATCH) * PATCH, TARGET_SIZE
+        return round(height * (size / width) / PATCH) * PATCH, size
     if mode == 'pad':
         if width >= height:
-            return round(height * (TARGET_SIZE / width) / PATCH) * PATCH, TARGET_SIZE
-        return TARGET_SIZE, round(width * (TARGET_SIZE / height) / PATCH) * PATCH
+            return round(height * (size / width) / PATCH) * PATCH, size
+        return size, round(width * (size / height) / PATCH) * PATCH
     raise ModelError(f'preprocess mode must be "crop" or "pad", got {mode!r}')
 
 
@@ -57,16 +68,21 @@ def to_rgb(image: np.ndarray | Image.Image) -> Image.Image:
     return image.convert('RGB')
 
 
-def resize_image(image: np.ndarray | Image.Image, mode: str = 'crop', backend: str = 'pil'
+def resize_image(image: np.ndarray | Image.Image, mode: str = 'crop', backend: str = 'pil',
+                 size: int = TARGET_SIZE, source_hw: tuple[int, int] | None = None
                  ) -> np.ndarray:
     """Resize (and crop in crop mode) one image for the model.
 
     Args:
         image: uint8 HxWx3 (RGB), HxWx4 (RGBA), HxW, or a PIL image.
-        mode: 'crop' or 'pad' (pad mode's 512 x 512 padding is applied by `stack_views`).
+        mode: 'crop' or 'pad' (pad mode's size x size padding is applied by `stack_views`).
         backend: 'pil' reproduces the official loader bit for bit; 'torch' uses
             torch's antialiased bicubic on uint8, ~5x faster on a 1600x900 image and within 1/255
             of PIL on ~0.5 % of the pixels (documented in README).
+        size: target width (crop mode) or longer side (pad mode); 512 = the official loader.
+        source_hw: (H, W) of the original image when `image` is a reduced-scale decode of it
+            (JPEG DCT scaling): the output size then follows the original, as if it had been
+            decoded in full. None: `image` is the original.
 
     Returns:
         uint8 [h, w, 3].
@@ -80,8 +96,8 @@ def resize_image(image: np.ndarray | Image.Image, mode: str = 'crop', backend: s
     else:
         rgb = to_rgb(image)
         pixels = None if backend == 'pil' else np.array(rgb)
-    height, width = (pixels.shape[:2] if pixels is not None else rgb.size[::-1])
-    new_h, new_w = target_size(height, width, mode)
+    height, width = source_hw or (pixels.shape[:2] if pixels is not None else rgb.size[::-1])
+    new_h, new_w = target_size(height, width, mode, size)
     if backend == 'pil':
         out = np.array(rgb.resize((new_w, new_h), Image.Resampling.BICUBIC))
     else:
@@ -91,9 +107,9 @@ def resize_image(image: np.ndarray | Image.Image, mode: str = 'crop', backend: s
         channels_last = torch.from_numpy(np.ascontiguousarray(pixels)).permute(2, 0, 1)[None]
         out = F.interpolate(channels_last, size=(new_h, new_w), mode='bicubic', antialias=True)
         out = out[0].permute(1, 2, 0).numpy()
-    if mode == 'crop' and new_h > TARGET_SIZE:
-        top = (new_h - TARGET_SIZE) // 2
-        out = out[top:top + TARGET_SIZE]
+    if mode == 'crop' and new_h > size:
+        top = (new_h - size) // 2
+        out = out[top:top + size]
     return np.ascontiguousarray(out)
 
 
@@ -106,11 +122,15 @@ def _pad_to(image: np.ndarray, height: int, width: int) -> np.ndarray:
                           (0, 0)), constant_values=255)
 
 
-def padded_uint8(resized: Sequence[np.ndarray], mode: str = 'crop') -> np.ndarray:
-    """Pad resized uint8 views to a common size: [V, H, W, 3], padding 255 (= 1.0 in [0, 1])."""
+def padded_uint8(resized: Sequence[np.ndarray], mode: str = 'crop', size: int = TARGET_SIZE
+                 ) -> np.ndarray:
+    """Pad resized uint8 views to a common size: [V, H, W, 3], padding 255 (= 1.0 in [0, 1]).
+
+    In pad mode every view is first padded to size x size (512 in the official loader).
+    """
     views = list(resized)
     if mode == 'pad':
-        views = [_pad_to(v, TARGET_SIZE, TARGET_SIZE) for v in views]
+        views = [_pad_to(v, size, size) for v in views]
     height = max(v.shape[0] for v in views)
     width = max(v.shape[1] for v in views)
     return np.stack([_pad_to(v, height, width) for v in views])

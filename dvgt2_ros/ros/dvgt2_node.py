@@ -6,8 +6,10 @@ r"""dvgt2_node: N synchronised cameras in; geometry, ego motion and a trajectory
         -p checkpoint:=/path/dvgt2.pt
 
 A thin rclpy layer over runtime.FramePipeline (sync, 2 Hz sampling by stamp, decoding) and
-model.DVGT2Stream. Subscription callbacks only queue messages; one worker thread runs the model
-on the newest complete set (keep-latest; replaced sets are counted as dropped) and publishes.
+model.DVGT2Stream. Subscription callbacks only queue messages and start decoding a set as soon
+as it is complete (in the pipeline's thread pool, so frame t+1 is decoded while the model runs
+on frame t); one worker thread runs the model on the newest complete set (keep-latest; replaced
+sets are counted as dropped) and publishes.
 """
 
 from __future__ import annotations
@@ -75,7 +77,8 @@ class Dvgt2Node(Node):
         if self.settings.warmup:
             log.info(f'warm-up frame: {self.session.warm_up():.0f} ms')
 
-        self.slot: LatestSlot = LatestSlot()
+        # a replaced set's decoding is cancelled: only the newest set is ever worth decoding
+        self.slot: LatestSlot = LatestSlot(on_replace=lambda prepared: prepared.cancel())
         self.publishers_ = {topic: self.create_publisher(
             kind, topic, OUTPUT_QOS[topic])
             for topic, kind in self._output_classes().items()}
@@ -156,7 +159,7 @@ class Dvgt2Node(Node):
             payload = CompressedImage(msg.format, msg.data)
         synced = self.pipeline.add_image(index, stamp_to_ns(msg.header.stamp), payload)
         if synced is not None:
-            self.slot.put(synced)
+            self.slot.put(self.pipeline.prepare(synced))
 
     def _on_odometry(self, msg: Odometry) -> None:
         twist = msg.twist.twist.linear
@@ -192,11 +195,12 @@ class Dvgt2Node(Node):
     def _work(self) -> None:
         log = self.get_logger()
         while not self._stop.is_set():
-            synced = self.slot.get(timeout=0.2)
-            if synced is None:
+            prepared = self.slot.get(timeout=0.2)
+            if prepared is None:
                 continue
+            synced = prepared.synced
             try:
-                result = self.pipeline.process(synced)
+                result = self.pipeline.process(prepared)
             except RuntimeInputError as exc:
                 self.stats['decode_errors'] += 1
                 self._rejected_at = time.monotonic()
@@ -265,6 +269,11 @@ class Dvgt2Node(Node):
                 self.get_logger().warning(
                     f'camera(s) silent for more than {self.settings.camera_timeout} s: {silent}',
                     throttle_duration_sec=5)
+        offsets = pipeline.clock_offset_warnings(self.settings.camera_timeout)
+        if offsets:
+            # one call site, one message: rclpy throttles per call site
+            self.get_logger().warning('; '.join(offsets), throttle_duration_sec=5)
+            level, summary = DiagnosticStatus.WARN, '; '.join(offsets)
         if self.session.untrained:
             level = max(level, DiagnosticStatus.WARN)
             summary = f'UNTRAINED random weights; {summary}'

@@ -8,34 +8,42 @@ Producer side (cheap, thread-safe, called from subscription callbacks or a bag l
         detects time jumping backwards (a looping bag) and gaps in the input, which schedule a
         stream reset.
 Consumer side (one worker):
-    process(synced) -> PipelineResult
-        decode + resize every view in a thread pool, run the stream, build the point cloud.
+    prepare(synced) -> PreparedSet
+        starts decoding + resizing every view in the thread pool and returns at once;
+    process(prepared or synced) -> PipelineResult
+        waits for the decoded views, runs the stream, builds the point cloud.
 
-The node puts accepted sets into a LatestSlot (keep-latest: a set not yet picked up is
-replaced and counted as dropped); the runner processes every accepted set in order.
+The node prepares each accepted set as soon as it is complete and puts it into a LatestSlot
+(keep-latest: a set not yet picked up is replaced, counted as dropped, and its decoding
+cancelled), so the views of frame t+1 are decoded while the model runs on frame t; the runner
+processes every accepted set in order.
 """
 
 from __future__ import annotations
 
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor
 import dataclasses
 from dataclasses import dataclass, field
+import statistics
 import threading
 import time
-from typing import Generic, Sequence, TypeVar
+from typing import Callable, Generic, Sequence, TypeVar
 
 from dvgt2_ros.geometry import NS_PER_S, ns_to_s
 from dvgt2_ros.model.ego_status import COMMAND_ORDERS, COMMANDS, ego_status_vector
 from dvgt2_ros.model.errors import ModelError
-from dvgt2_ros.model.preprocess import padded_uint8, resize_image, to_model_tensor
+from dvgt2_ros.model.preprocess import padded_uint8, PATCH, TARGET_SIZE, to_model_tensor
 from dvgt2_ros.model.stream import DVGT2Stream, Frame, FrameResult
 from dvgt2_ros.runtime.clouds import build_cloud, CloudFilter
 from dvgt2_ros.runtime.errors import RuntimeInputError
-from dvgt2_ros.runtime.images import CompressedImage, decode, decode_compressed_pil, RawImage
+from dvgt2_ros.runtime.images import CompressedImage, DECODERS, model_view, RawImage
 from dvgt2_ros.runtime.sync import ApproximateTimeSync, RateSampler, SyncedSet
 import numpy as np
 
 Item = TypeVar('Item')
+#: A camera whose newest stamp is this far (s) from the other cameras' is warned about: its
+#: clock is off, and no synchronised set can form while the offset exceeds the sync slop.
+CLOCK_OFFSET_WARN_S = 1.0
 
 
 @dataclass(frozen=True)
@@ -52,6 +60,10 @@ class PipelineOptions:
         cloud_filter: stride / confidence / range of the published cloud.
         decode_threads: decoder threads (JPEG decoding and resizing release the GIL).
         command_order: one-hot order of the driving command for ego-status checkpoints.
+        image_width: model input width (multiple of 16; 512 = the training resolution); the
+            height follows each camera's aspect as in the official loader.
+        jpeg_decoder: 'pil' (full decode, bit-exact with the official loader) or 'scaled'
+            (libjpeg-turbo DCT-domain scaling to the smallest scale >= the model input).
     """
 
     sync_slop_s: float = 0.1
@@ -62,6 +74,8 @@ class PipelineOptions:
     cloud_filter: CloudFilter = field(default_factory=CloudFilter)
     decode_threads: int = 2
     command_order: str = 'navsim'
+    image_width: int = TARGET_SIZE
+    jpeg_decoder: str = 'pil'
 
     def __post_init__(self):
         """Reject impossible values, naming them."""
@@ -77,6 +91,12 @@ class PipelineOptions:
         if self.command_order not in COMMAND_ORDERS:
             raise RuntimeInputError(f'command_order must be one of {sorted(COMMAND_ORDERS)!r},'
                                     f' got {self.command_order!r}')
+        if self.image_width < 4 * PATCH or self.image_width % PATCH:
+            raise RuntimeInputError(f'image_width must be a multiple of {PATCH} and >= '
+                                    f'{4 * PATCH}, got {self.image_width!r}')
+        if self.jpeg_decoder not in DECODERS:
+            raise RuntimeInputError(f'jpeg_decoder must be one of {list(DECODERS)}, got '
+                                    f'{self.jpeg_decoder!r}')
 
 
 @dataclass
@@ -102,23 +122,49 @@ class EgoInputs:
     command: str = 'unknown'
 
 
-class LatestSlot(Generic[Item]):
-    """A one-item mailbox: put() replaces what was not yet taken (counted), get() waits."""
+@dataclass
+class PreparedSet:
+    """An accepted set whose views are being decoded in the pipeline's thread pool.
 
-    def __init__(self):
+    Attributes:
+        synced: the set.
+        futures: one per view, each giving ((H, W) of the camera image, uint8 [h, w, 3]).
+    """
+
+    synced: SyncedSet
+    futures: list[Future]
+
+    def cancel(self) -> None:
+        """Cancel the decoding not yet started (the set was replaced by a newer one)."""
+        for future in self.futures:
+            future.cancel()
+
+
+class LatestSlot(Generic[Item]):
+    """A one-item mailbox: put() replaces what was not yet taken (counted), get() waits.
+
+    Args:
+        on_replace: called with an item that was replaced before anyone took it.
+    """
+
+    def __init__(self, on_replace: Callable[[Item], None] | None = None):
         self._item: Item | None = None
         self._condition = threading.Condition()
         self._closed = False
+        self._on_replace = on_replace
         self.replaced = 0
 
     def put(self, item: Item) -> bool:
         """Store item; return True when an untaken item was dropped for it."""
         with self._condition:
-            dropped = self._item is not None
+            old = self._item
+            dropped = old is not None
             self.replaced += dropped
             self._item = item
             self._condition.notify()
-            return dropped
+        if dropped and self._on_replace is not None:
+            self._on_replace(old)
+        return dropped
 
     def get(self, timeout: float | None = None) -> Item | None:
         """Take the newest item; None on timeout or after close()."""
@@ -256,20 +302,62 @@ class FramePipeline:
         self._pending_reset = reason if self._pending_reset is None else (
             f'{self._pending_reset}; {reason}')
 
+    def clock_offset_warnings(self, active_within_s: float | None = None) -> list[str]:
+        """Name the cameras whose newest stamp is over CLOCK_OFFSET_WARN_S off the others'.
+
+        The reference is the median (the lower one for an even count) of every camera's newest
+        stamp, so with three or more cameras only the odd one out is named.
+
+        Args:
+            active_within_s: consider only cameras that delivered within this many wall
+                seconds (a silent camera is reported as silent, not as behind); None: all.
+
+        Returns:
+            One line per offending camera with its offset in seconds.
+        """
+        with self._lock:
+            newest = list(self._newest_stamp)
+            receipts = list(self.last_receipt)
+        now = time.monotonic()
+        known = [(i, stamp) for i, stamp in enumerate(newest) if stamp is not None
+                 and (active_within_s is None or receipts[i] is None
+                      or now - receipts[i] <= active_within_s)]
+        if len(known) < 2:
+            return []
+        reference = statistics.median_low(stamp for _, stamp in known)
+        lines = []
+        for index, stamp in known:
+            offset = ns_to_s(stamp - reference)
+            if abs(offset) > CLOCK_OFFSET_WARN_S:
+                lines.append(f'camera {self.cameras[index]!r} is {abs(offset):.3f} s '
+                             f'{"ahead of" if offset > 0 else "behind"} the other cameras '
+                             f'(newest stamps); no synchronised set can form while it is more '
+                             f'than sync_slop {self.options.sync_slop_s:g} s off: check its '
+                             'clock')
+        return lines
+
     # -- consumer side -------------------------------------------------------------------------
-    def process(self, synced: SyncedSet) -> PipelineResult:
-        """Decode, run the model and build the cloud for one accepted set.
+    def prepare(self, synced: SyncedSet) -> PreparedSet:
+        """Start decoding and resizing every view of an accepted set; returns at once."""
+        return PreparedSet(synced, [self._pool.submit(self._decode_view, i, payload)
+                                    for i, payload in enumerate(synced.items)])
+
+    def process(self, synced: SyncedSet | PreparedSet) -> PipelineResult:
+        """Decode (or wait for the decoding), run the model and build the cloud for one set.
+
+        Args:
+            synced: an accepted set, or one already being decoded (from `prepare`).
 
         Raises:
             RuntimeInputError: a view cannot be decoded (the frame is skipped, the stream is
                 not advanced, `frames_rejected` counts it).
         """
         start = time.perf_counter()
+        prepared = synced if isinstance(synced, PreparedSet) else self.prepare(synced)
+        synced = prepared.synced
         warnings: list[str] = []
-        futures = [self._pool.submit(self._decode_view, i, payload)
-                   for i, payload in enumerate(synced.items)]
         views, errors = [], []
-        for future in futures:
+        for future in prepared.futures:
             try:
                 views.append(future.result())
             except (RuntimeInputError, ModelError) as exc:
@@ -296,7 +384,8 @@ class FramePipeline:
             self.resets += 1
             self.reset_reasons.append(reason)
         decoded = time.perf_counter()
-        colors = padded_uint8(resized, self.stream.options.preprocess_mode)
+        colors = padded_uint8(resized, self.stream.options.preprocess_mode,
+                              self.options.image_width)
         tensor = to_model_tensor(colors)
         result = self.stream.step(Frame(images=tensor, stamp_ns=synced.stamp_ns,
                                         ego_status=status, colors=colors))
@@ -312,19 +401,10 @@ class FramePipeline:
                               timings_ms=timings, warnings=warnings)
 
     def _decode_view(self, index: int, payload) -> tuple[tuple[int, int], np.ndarray]:
-        source = f'camera {index} ({self.cameras[index]})'
         options = self.stream.options
-        if isinstance(payload, CompressedImage) and options.resize_backend == 'pil':
-            image = decode_compressed_pil(payload, source)     # no numpy round trip
-            size = image.size[::-1]
-        else:
-            image = decode(payload, source)
-            size = image.shape[:2]
-        try:
-            resized = resize_image(image, options.preprocess_mode, options.resize_backend)
-        except ModelError as exc:
-            raise RuntimeInputError(f'{source}: {exc}') from None
-        return size, resized
+        return model_view(payload, f'camera {index} ({self.cameras[index]})',
+                          size=self.options.image_width, mode=options.preprocess_mode,
+                          backend=options.resize_backend, decoder=self.options.jpeg_decoder)
 
     def _ego_status(self, warnings: list[str]) -> np.ndarray | None:
         if not self.needs_ego_status:

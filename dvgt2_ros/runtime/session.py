@@ -11,17 +11,18 @@ from __future__ import annotations
 import time
 
 from dvgt2_ros.model.config import config_from_official, DVGT2Config
+from dvgt2_ros.model.preprocess import TARGET_SIZE, target_size
 from dvgt2_ros.model.stream import DVGT2Stream, Frame, StreamOptions
 from dvgt2_ros.model.weights import load_model
 from dvgt2_ros.runtime.clouds import CloudFilter
 from dvgt2_ros.runtime.errors import RuntimeInputError
 from dvgt2_ros.runtime.pipeline import FramePipeline, PipelineOptions
 from dvgt2_ros.runtime.provenance import provenance
-from dvgt2_ros.runtime.settings import options_for, Settings
+from dvgt2_ros.runtime.settings import options_for, Settings, UNTRAINED_IMAGE_WIDTH
 import torch
 
-#: The model input of a 16:9 camera (1600x900, 1920x1080): what the warm-up frame uses.
-WARMUP_HW = (288, 512)
+#: The 16:9 camera (1600x900, 1920x1080) whose model input the warm-up frame uses.
+WARMUP_CAMERA_HW = (900, 1600)
 
 
 def stream_options(settings: Settings, device: str, dtype: str) -> StreamOptions:
@@ -29,9 +30,19 @@ def stream_options(settings: Settings, device: str, dtype: str) -> StreamOptions
     return StreamOptions(**options_for(settings, 'stream'), device=device, dtype=dtype)
 
 
+def image_width(settings: Settings) -> int:
+    """Return the model input width: image_width, or for 0 (auto) 512 / UNTRAINED_IMAGE_WIDTH.
+
+    The auto width is the training width with a checkpoint and the untrained default without.
+    """
+    if settings.image_width:
+        return settings.image_width
+    return TARGET_SIZE if settings.checkpoint else UNTRAINED_IMAGE_WIDTH
+
+
 def pipeline_options(settings: Settings) -> PipelineOptions:
     """Build the camera pipeline's options (groups 'pipeline', 'cloud'); also for live sets."""
-    return PipelineOptions(**options_for(settings, 'pipeline'),
+    return PipelineOptions(**options_for(settings, 'pipeline'), image_width=image_width(settings),
                            cloud_filter=CloudFilter(**options_for(settings, 'cloud')))
 
 
@@ -95,7 +106,10 @@ class Session:
         source = self.settings.checkpoint or 'random weights (UNTRAINED)'
         return (f'preset {self.config.name!r}, {self.parameters:,} parameters from {source} '
                 f'(loaded in {self.load_seconds:.1f} s), device {self.device}, dtype '
-                f'{self.dtype}, window {self.settings.window}, '
+                f'{self.dtype}, window {self.settings.window}, image width '
+                f'{self.pipeline.options.image_width}'
+                f'{" (auto)" if not self.settings.image_width else ""}, '
+                f'{self.pipeline.options.jpeg_decoder} JPEG decoding, '
                 f'{len(self.settings.camera_topics)} cameras')
 
     def provenance(self, producer: str) -> dict:
@@ -106,7 +120,9 @@ class Session:
     def warm_up(self, views: int | None = None) -> float:
         """Run one frame of grey images (then reset); return its milliseconds."""
         views = views or len(self.settings.camera_topics)
-        images = torch.full((views, 3, *WARMUP_HW), 0.5)
+        height, width = target_size(*WARMUP_CAMERA_HW, self.stream.options.preprocess_mode,
+                                    self.pipeline.options.image_width)
+        images = torch.full((views, 3, min(height, width), width), 0.5)
         start = time.perf_counter()
         status = None
         if self.needs_ego_status:

@@ -27,9 +27,10 @@ from typing import Any, Callable, Iterable, Mapping
 
 from dvgt2_ros.model.config import PRESETS
 from dvgt2_ros.model.ego_status import COMMAND_ORDERS
-from dvgt2_ros.model.preprocess import RESIZE_BACKENDS
+from dvgt2_ros.model.preprocess import PATCH, RESIZE_BACKENDS, TARGET_SIZE
 from dvgt2_ros.model.stream import DTYPES, NOISE
 from dvgt2_ros.runtime.errors import RuntimeInputError
+from dvgt2_ros.runtime.images import DECODERS
 import yaml
 
 NODE_NAME = 'dvgt2'
@@ -39,6 +40,11 @@ ROS_OWN_PARAMETERS = frozenset({'use_sim_time', 'start_type_description_service'
 #: joined by '/', optionally absolute or private '~/'); substitutions '{...}' are not used here.
 TOPIC_NAME = re.compile(r'^(/|~/)?[A-Za-z_][A-Za-z0-9_]*(/[A-Za-z_][A-Za-z0-9_]*)*$')
 TRANSPORTS = ('raw', 'compressed')
+#: image_width when it is 0 (auto) and no checkpoint is given: the untrained tiny preset exists
+#: to show the pipeline, and at this width it keeps 2 Hz for 6 x 1600x900 JPEG cameras on a
+#: 2-core CPU with 4x headroom: 123 ms per frame, model and node (512: 607 ms, 320: 186 ms;
+#: `benchmark_node --model-widths`, docs/benchmarks/node_overhead.txt).
+UNTRAINED_IMAGE_WIDTH = 256
 
 
 def _device(value: str) -> str | None:
@@ -72,6 +78,12 @@ def _transports(value: list) -> str | None:
 
 def _frame(value: str) -> str | None:
     return 'must not be empty' if not value else None
+
+
+def _image_width(value: int) -> str | None:
+    if value == 0 or (value % PATCH == 0 and value >= 4 * PATCH):
+        return None
+    return f'must be 0 (auto) or a multiple of {PATCH} >= {4 * PATCH}'
 
 
 @dataclass(frozen=True)
@@ -183,6 +195,16 @@ PARAMETERS: tuple[Parameter, ...] = (
     Parameter('resize_backend', 'pil', 'Image resize: pil = bit-exact with the official loader, '
               'torch = faster, within 2/255', choices=RESIZE_BACKENDS,
               option='stream.resize_backend'),
+    Parameter('image_width', 0, 'Model input width (multiple of 16; the height follows each '
+              "camera's aspect as in the official loader); 0 = auto: "
+              f'{TARGET_SIZE} (the training width) with a checkpoint, {UNTRAINED_IMAGE_WIDTH} '
+              'without one (keeps the untrained tiny preset at 2 Hz on 2 CPU cores)',
+              bounds=(0, 2048), check=_image_width),
+    Parameter('jpeg_decoder', 'scaled', 'JPEG decoding: pil = full decode, bit-exact with the '
+              'official loader; scaled = libjpeg-turbo DCT-domain decoding at the smallest '
+              '1/2, 1/4 or 1/8 scale still >= the model input, then the same resize (about 2x '
+              'faster; model input within a mean 0.5/255)',
+              choices=DECODERS, option='pipeline.jpeg_decoder'),
     Parameter('decode_threads', 2, 'Threads decoding and resizing camera images', bounds=(1, 32),
               option='pipeline.decode_threads'),
     Parameter('publish_tf', False, 'Broadcast odom -> base_link on /tf (needs tf2_ros; off by '

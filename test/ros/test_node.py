@@ -200,8 +200,9 @@ def test_camera_dropout_corrupt_image_and_time_jump(rig_factory, waiter):
     reference.stream.reset()
     check_outputs(rig, node, reference, [after_jump], waiter)
 
-    def latest():
-        return {kv.key: kv.value for kv in rig.diagnostics[-1].status[0].values}
+    def latest():   # {} until the first 1 Hz diagnostics (the frames above can be faster)
+        return {kv.key: kv.value for kv in rig.diagnostics[-1].status[0].values} if (
+            rig.diagnostics) else {}
     assert waiter(lambda: latest().get('frames_rejected_input') == '1'
                   and latest().get('stream_resets') == '1', 5)
     assert waiter(lambda: 'no images from' in rig.diagnostics[-1].status[0].message, 5)
@@ -289,3 +290,48 @@ def test_a_failing_model_is_loud_resets_the_stream_and_recovers(rig_factory, wai
     values = {kv.key: kv.value for kv in status().values}
     assert values['frames_failed_model'] == '2'
     assert values['last_failure'] == 'RuntimeError: simulated device failure'
+
+
+def claim_size(data, width, height):
+    """Rewrite the SOF0 header: a small JPEG that claims width x height."""
+    at = data.index(b'\xff\xc0')
+    return (data[:at + 5] + height.to_bytes(2, 'big') + width.to_bytes(2, 'big')
+            + data[at + 9:])
+
+
+def test_bad_camera_input_is_rejected_naming_the_camera_and_clock_offsets_warned(
+        rig_factory, waiter, monkeypatch):
+    rig, node = rig_factory('/badinput', 2, 'compressed')
+    warned = []
+    monkeypatch.setattr(node.get_logger(), 'warning', lambda msg, **kw: warned.append(msg))
+    rng = np.random.default_rng(9)
+    thin = io.BytesIO()
+    PILImage.new('RGB', (4000, 2)).save(thin, 'JPEG')
+    bad_inputs = ((claim_size(jpeg_bytes(rng), 65000, 65000), '65000x65000'),
+                  (thin.getvalue(), 'degenerate image 4000x2'))
+    for k, (data, text) in enumerate(bad_inputs):
+        stamp = (70 + k) * NS
+        for i, pub in enumerate(rig.pubs):
+            msg = CompressedImage(format='jpeg', data=data if i == 1 else jpeg_bytes(rng))
+            msg.header.stamp = messages.to_time(stamp + 2_000_000 * i)
+            pub.publish(msg)
+        assert waiter(lambda: node.stats['decode_errors'] == k + 1, 60)
+        assert waiter(lambda: any(text in w for w in warned), 5), warned
+        line = next(w for w in warned if text in w)
+        assert 'rejected (bad input)' in line and 'camera 1 (/badinput/cam_1/image/compressed)' \
+            in line
+    assert node.stats['model_errors'] == 0 and not rig.received['trajectory']
+    # camera 1's clock runs 10 s ahead: no set can form, and the node says which camera
+    # (while both keep delivering; the diagnostics timer checks once a second)
+
+    def offset_warned():
+        return any("'/badinput/cam_1/image/compressed' is 10.000 s ahead" in w for w in warned)
+    for k in range(40):
+        for i, pub in enumerate(rig.pubs):
+            msg = CompressedImage(format='jpeg', data=jpeg_bytes(rng))
+            msg.header.stamp = messages.to_time((80 + k) * NS + 10 * NS * i)
+            pub.publish(msg)
+        if waiter(offset_warned, 0.2):
+            break
+    assert offset_warned(), warned
+    assert not rig.received['trajectory']

@@ -3,7 +3,7 @@
 """Tests of dvgt2_ros.ros.player: tiny self-written bags played through real rclpy.
 
 DDS stays on this host: every rclpy context and every player subprocess runs with
-ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and a ROS_DOMAIN_ID of its own (41-49).
+ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and a ROS_DOMAIN_ID of its own (41-49, 76-78).
 """
 
 import importlib.util
@@ -16,6 +16,7 @@ import threading
 import time
 
 from dvgt2_ros.bag import BagError
+from dvgt2_ros.bag.reader import deserialize, open_bag, read_messages
 from dvgt2_ros.geometry import NS_PER_S
 from dvgt2_ros.ros.player import BagPlayer, main, parse_remap, plan_playback, PlayOptions
 from dvgt2_ros.ros.player import qos_from_offers
@@ -326,7 +327,9 @@ def test_help_explains_every_option(capsys):
     text = capsys.readouterr().out
     for option in ('--rate', '--loop', '--start', '--topics', '--remap', '--delay', '--clock',
                    '--no-clock', '--wait-for-subscribers', '--wait-timeout', '--qos-depth',
-                   '--wait-for-acked'):
+                   '--wait-for-acked', '--wait-all-topics', '--pace-topic', '--pace-result',
+                   '--pace-timeout', '--pace-strict', '--record', '--record-topics',
+                   '--record-grace', '--overwrite'):
         assert option in text
 
 
@@ -481,3 +484,212 @@ def test_cli_loop_plays_again_until_sigint(tmp_path, session):
     assert jumps, clock                       # each pass restarts /clock at the bag start
     for a, b in zip([0, *jumps], [*jumps, len(clock)]):
         assert_clock_monotonic(clock[a:b])
+
+
+# -- the schedule, exactly: a simulated clock ------------------------------------------------
+
+class SimulatedTime:
+    """A monotonic clock that only moves when the player sleeps (exact, load-independent)."""
+
+    def __init__(self):
+        self.now = 1000.0
+
+    def monotonic(self):
+        return self.now
+
+    def wait(self, seconds):
+        self.now += seconds
+        return False
+
+
+class LoggingPublisher:
+    """Stands in for an rclpy publisher: logs (simulated time, topic, payload)."""
+
+    def __init__(self, log, time_source, topic):
+        self.log, self.time, self.topic = log, time_source, topic
+
+    def publish(self, msg):
+        payload = msg.clock.sec * NS + msg.clock.nanosec if self.topic == '/clock' else msg
+        self.log.append((self.time.now, self.topic, payload))
+
+
+@pytest.mark.parametrize('rate, clock_hz', [(1.0, 40.0), (2.0, 100.0), (0.5, 0.0)])
+def test_every_message_and_clock_tick_follows_the_schedule(tmp_path, rate, clock_hz):
+    """Each message goes out exactly at (t - t0) / rate, right after /clock = t; ticks between."""
+    messages = write_bag(tmp_path / 'bag', 'mcap')
+    played = expected(messages)
+    context = Context()
+    rclpy.init(context=context, domain_id=78, signal_handler_options=SignalHandlerOptions.NO)
+    node = Node('player_schedule', context=context)
+    sim = SimulatedTime()
+    player = BagPlayer(node, tmp_path / 'bag', PlayOptions(rate=rate, clock_hz=clock_hz),
+                       monotonic=sim.monotonic, wait=sim.wait)
+    log = []
+    real = dict(player._publishers), player._clock_pub
+    try:
+        player._publishers = {t: LoggingPublisher(log, sim, t) for t in real[0]}
+        player._clock_pub = LoggingPublisher(log, sim, '/clock')
+        began = sim.now
+        stats = player.play()
+    finally:
+        player._publishers, player._clock_pub = real
+        player.destroy()
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+    assert stats.published == {t: len(m) for t, m in played.items()}
+    sent = [(t, topic, raw) for t, topic, raw in log if topic != '/clock']
+    want = sorted(((stamp, topic, raw) for topic, msgs in played.items() for stamp, raw in msgs),
+                  key=lambda m: m[0])
+    assert [(topic, bytes(raw)) for _, topic, raw in sent] == [(topic, raw)
+                                                               for _, topic, raw in want]
+    clock_ticks = []
+    for i, (t, topic, payload) in enumerate(log):
+        if topic == '/clock':
+            clock_ticks.append((t, payload))
+            continue
+        stamp = next(s for s, tp, raw in want if tp == topic and raw == bytes(payload))
+        # published at its due time, and the clock said its stamp just before
+        assert t == pytest.approx(began + (stamp - T0) / rate / NS, abs=1e-9)
+        prior = [(tc, value) for tc, tp, value in log[:i] if tp == '/clock']
+        assert prior[-1][1] == stamp and prior[-1][0] == pytest.approx(t, abs=1e-9)
+    values = [value for _, value in clock_ticks]
+    assert values[0] == T0 and values == sorted(values) and len(set(values)) == len(values)
+    stamps = sorted({stamp for stamp, _, _ in want})
+    ticks = [(t, v) for t, v in clock_ticks if v not in stamps]
+    if clock_hz == 0:
+        assert not ticks                       # only the clock before each message
+    else:
+        period = 1.0 / clock_hz
+        assert ticks, 'no periodic /clock ticks between messages'
+        for t, value in ticks:
+            k = (t - began) / period
+            assert k == pytest.approx(round(k), abs=1e-6)       # on the tick grid
+            assert value == T0 + int((t - began) * rate * NS)   # bag time of that instant
+        # between two messages further apart than a period, every grid tick is there
+        gaps = [(a, b) for a, b in zip(stamps, stamps[1:]) if (b - a) / rate / NS > period]
+        for a, b in gaps:
+            inside = [v for _, v in ticks if a < v < b]
+            step = round(period * rate * NS)           # bag ns between two grid ticks
+            expected_ticks = [k for k in range(1, (b - T0) // step + 2)
+                              if a < T0 + k * step < b]
+            assert len(inside) == len(expected_ticks), (a, b, inside)
+
+
+# -- closed-loop pacing and recording ----------------------------------------------------------
+
+class Responder(Node):
+    """A slow 'model': answers each /chatter message on /result 0.3 s later; logs the order."""
+
+    def __init__(self, context, delay=0.3):
+        super().__init__('pace_responder', context=context)
+        self.lock = threading.Lock()
+        self.events = []
+        self.delay = delay
+        self.pub = self.create_publisher(String, '/result', 10)
+        self.create_subscription(String, CHATTER, self._on_input, 100)
+        self.count = 0
+
+    def _on_input(self, msg):
+        with self.lock:
+            index = self.count
+            self.count += 1
+            self.events.append(('in', index))
+        threading.Timer(self.delay, self._answer, args=(index,)).start()
+
+    def _answer(self, index):
+        with self.lock:
+            self.events.append(('out', index))
+        self.pub.publish(String(data=f'result {index}'))
+
+
+def answered_before_next(events):
+    """Check that every input k >= 1 was received only after the answer to input k - 1."""
+    position = {event: i for i, event in enumerate(events)}
+    return all(position[('in', k)] > position[('out', k - 1)]
+               for k in range(1, sum(1 for e in events if e[0] == 'in')))
+
+
+def test_pacing_holds_each_set_until_the_previous_result_and_records_it(tmp_path, session):
+    bag = tmp_path / 'bag'
+    write_bag(bag, 'mcap', chatter=6, period_ns=NS // 10, extras=False)
+    s = session(76, [CHATTER])
+    responder = Responder(s.context)
+    s.executor.add_node(responder)
+    node = Node('player_paced', context=s.context)
+    try:
+        # normal playback: 0.1 s apart, the responder needs 0.3 s -> inputs overtake answers
+        player = BagPlayer(node, bag, PlayOptions(wait_for_subscribers=2))
+        player.play()
+        player.destroy()
+        assert wait_until(lambda: len(responder.events) == 12, 10)
+        assert not answered_before_next(list(responder.events))
+        responder.events.clear()
+        responder.count = 0
+        player = BagPlayer(node, bag, PlayOptions(
+            wait_for_subscribers=2, wait_all_topics=True, pace_topic=CHATTER,
+            pace_result='/result',
+            pace_timeout=10, record=tmp_path / 'results', record_topics=('/result',),
+            record_grace=0.2))
+        stats = player.play()
+        player.destroy()
+        events = list(responder.events)
+        assert answered_before_next(events), events
+        assert (stats.published, stats.paced_results, stats.pace_timeouts) == (
+            {CHATTER: 6}, 6, 0)
+        assert stats.pace_holds >= 5 and stats.recorded == {'/result': 6}
+        with open_bag(tmp_path / 'results') as reader:
+            texts = [deserialize(reader, raw, conn, 'results').data
+                     for conn, _, raw in read_messages(reader, 'results')]
+        assert texts == [f'result {k}' for k in range(6)]
+    finally:
+        node.destroy_node()
+
+
+def test_pacing_fails_fast_without_a_result_publisher(tmp_path, session):
+    bag = tmp_path / 'bag'
+    write_bag(bag, 'mcap', chatter=3, extras=False)
+    s = session(77, [CHATTER])
+    node = Node('player_paced_alone', context=s.context)
+    try:
+        player = BagPlayer(node, bag, PlayOptions(pace_topic=CHATTER, pace_result='/nobody',
+                                                  wait_timeout=0.5))
+        started = time.monotonic()
+        with pytest.raises(BagError, match="no publisher of '/nobody' appeared within 0.5 s"):
+            player.play()
+        assert time.monotonic() - started < 5
+        player.destroy()
+        with pytest.raises(BagError, match="pace topic '/nope' is not a played topic"):
+            plan_playback(bag, PlayOptions(pace_topic='/nope'))
+        with pytest.raises(BagError, match='--record and --record-topics go together'):
+            plan_playback(bag, PlayOptions(record=tmp_path / 'out'))
+    finally:
+        node.destroy_node()
+
+
+def test_pacing_fails_fast_when_the_node_goes_away(tmp_path, session):
+    bag = tmp_path / 'bag'
+    write_bag(bag, 'mcap', chatter=6, period_ns=NS // 10, extras=False)
+    s = session(79, [CHATTER])
+    responder = Responder(s.context, delay=0.05)
+    s.executor.add_node(responder)
+    node = Node('player_paced_orphan', context=s.context)
+    original = responder._answer
+
+    def answer_twice_then_vanish(index):
+        if index < 2:
+            original(index)
+        elif index == 2:
+            s.executor.remove_node(responder)
+            responder.destroy_node()       # the node dies: its /result publisher is gone
+    responder._answer = answer_twice_then_vanish
+    try:
+        player = BagPlayer(node, bag, PlayOptions(wait_for_subscribers=1, pace_topic=CHATTER,
+                                                  pace_result='/result', pace_timeout=60))
+        started = time.monotonic()
+        with pytest.raises(BagError, match="nothing publishes '/result' any more"):
+            player.play()
+        assert time.monotonic() - started < 20        # seconds, not the 60 s pace timeout
+        assert player.stats.published[CHATTER] == 3
+        player.destroy()
+    finally:
+        node.destroy_node()

@@ -133,3 +133,62 @@ def test_options_are_validated():
         PipelineOptions(sync_slop_s=-0.5)
     with pytest.raises(RuntimeInputError, match="'martian'"):
         PipelineOptions(command_order='martian')
+
+
+def bomb_jpeg():
+    data = jpeg(1).data
+    at = data.index(b'\xff\xc0')
+    return CompressedImage('jpeg', data[:at + 5] + (65000).to_bytes(2, 'big')
+                           + (65000).to_bytes(2, 'big') + data[at + 9:])
+
+
+def test_bad_camera_input_is_rejected_naming_the_camera(model):
+    pipeline = FramePipeline(DVGT2Stream(model), CAMERAS, PipelineOptions(model_rate_hz=0.0))
+    thin = Image.new('RGB', (4000, 2))
+    buffer = io.BytesIO()
+    thin.save(buffer, 'JPEG')
+    for bad, text in ((bomb_jpeg(), '65000x65000'),
+                      (CompressedImage('jpeg', buffer.getvalue()), 'degenerate image 4000x2'),
+                      (RawImage('mono8', 400, 1, 1, bytes(400)), 'degenerate image 1x400')):
+        synced = pipeline.add_image(0, len(text) * MS, jpeg(0)) or pipeline.add_image(
+            1, len(text) * MS, bad)
+        with pytest.raises(RuntimeInputError, match=rf'camera 1 \(cam_b\): .*{text}'):
+            pipeline.process(synced)
+        pipeline.sync.clear()
+    assert pipeline.frames_rejected == 3 and pipeline.frames_processed == 0
+
+
+def test_a_camera_ahead_of_the_others_is_named_with_its_offset(model):
+    pipeline = FramePipeline(DVGT2Stream(model), ['cam_a', 'cam_b', 'cam_c'])
+    for k in range(3):
+        for cam, offset_s in ((0, 0.0), (1, 10.0), (2, 0.0)):
+            stamp = int((k * 0.5 + offset_s) * 1000) * MS
+            assert pipeline.add_image(cam, stamp, jpeg(k)) is None
+    lines = pipeline.clock_offset_warnings()
+    assert len(lines) == 1
+    assert lines[0].startswith("camera 'cam_b' is 10.000 s ahead of the other cameras")
+    assert pipeline.sync.counters.matched == 0
+    # a camera that stopped long ago is silent, not "behind": not named with active_within_s
+    late = FramePipeline(DVGT2Stream(model), ['cam_a', 'cam_b'])
+    late.add_image(0, 30_000 * MS, jpeg(0))
+    late.add_image(1, 10_000 * MS, jpeg(1))
+    assert "camera 'cam_a' is 20.000 s ahead" in late.clock_offset_warnings()[0]
+    late.last_receipt[1] -= 100.0
+    assert late.clock_offset_warnings(active_within_s=5.0) == []
+
+
+def test_prepare_decodes_ahead_of_process(model):
+    pipeline = FramePipeline(DVGT2Stream(model), CAMERAS)
+    synced = feed(pipeline, 1)[0]
+    prepared = pipeline.prepare(synced)
+    for future in prepared.futures:             # decoded without process() being called
+        (height, width), view = future.result(timeout=30)
+        assert (height, width) == (32, 48) and view.dtype == np.uint8
+    assert pipeline.frames_processed == 0
+    result = pipeline.process(prepared)
+    assert pipeline.frames_processed == 1 and result.synced is synced
+    replaced = []
+    slot = LatestSlot(on_replace=replaced.append)
+    slot.put('a')
+    slot.put('b')
+    assert replaced == ['a'] and slot.get() == 'b' and slot.replaced == 1

@@ -111,3 +111,21 @@ def test_runner_settings_warn_about_unknown_names_and_accept_rclpy_ones(tmp_path
         'camera_topics': ['a', 'b'], 'checkpoint': ''}
     with pytest.raises(RuntimeInputError, match='NAME:=VALUE'):
         parse_overrides(['window=3'])
+
+
+def test_image_width_and_jpeg_decoder_are_validated_and_resolved():
+    from dvgt2_ros.runtime.session import image_width, pipeline_options
+    from dvgt2_ros.runtime.settings import UNTRAINED_IMAGE_WIDTH
+    for bad, text in ((100, 'multiple of 16'), (32, 'multiple of 16'), (4096, '2048')):
+        with pytest.raises(RuntimeInputError, match=rf'image_width .*{text}.*{bad}'):
+            settings_from_mapping({'image_width': bad})
+    with pytest.raises(RuntimeInputError, match="jpeg_decoder must be one of .*'turbo'"):
+        settings_from_mapping({'jpeg_decoder': 'turbo'})
+    untrained = settings_from_mapping({})
+    assert (untrained.image_width, untrained.jpeg_decoder) == (0, 'scaled')
+    assert image_width(untrained) == UNTRAINED_IMAGE_WIDTH == 256
+    assert image_width(settings_from_mapping({'checkpoint': 'dvgt2.pt'})) == 512
+    chosen = settings_from_mapping({'checkpoint': 'dvgt2.pt', 'image_width': 320,
+                                    'jpeg_decoder': 'pil'})
+    options = pipeline_options(chosen)
+    assert (options.image_width, options.jpeg_decoder) == (320, 'pil')
