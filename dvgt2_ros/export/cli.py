@@ -19,11 +19,12 @@ import sys
 import time
 
 from dvgt2_ros.cli import run_main, UsageError
-from dvgt2_ros.export.metadata import checkpoint_provenance, untrained_provenance
+from dvgt2_ros.export.metadata import untrained_provenance
 from dvgt2_ros.export.onnx_export import export_step, MAX_OPSET, MIN_OPSET
 from dvgt2_ros.export.step import PRECISIONS, StepLayout
 from dvgt2_ros.json_io import dumps
 from dvgt2_ros.model.config import config_from_official, DVGT2Config, PRESETS
+from dvgt2_ros.model.weights import checkpoint_fingerprint
 from dvgt2_ros.model.weights import load_model
 from tqdm import tqdm
 
@@ -91,7 +92,7 @@ def _run(args: argparse.Namespace) -> int:
     bar.set_postfix_str(stages[0])
     started = time.perf_counter()
     model = load_model(config, args.checkpoint, 'cpu', seed=args.seed)
-    provenance = (checkpoint_provenance(args.checkpoint) if args.checkpoint
+    provenance = (checkpoint_fingerprint(args.checkpoint) if args.checkpoint
                   else untrained_provenance(args.seed))
     layout = StepLayout(model.config, args.views, args.height, args.width, args.window,
                         args.dtype)

@@ -13,7 +13,7 @@ Every key starts with `dvgt2_ros.`; values are strings (JSON for structures):
     parameters               parameter count of the exported model
     anchors                  trajectory [A, 8, 2] (right, forward) and pose [A, 3] (RDF) anchor
                              centres in metres, as stored in the weights (JSON)
-    checkpoint               provenance (JSON): {path, size_bytes, sha256_first_mib} of the
+    checkpoint               provenance (JSON): {path, bytes, sha256_first_mib} of the
                              checkpoint, or {weights: 'untrained seeded random weights, seed S',
                              seed: S}
     io                       every input and output: name, shape, dtype (JSON), for non-Python
@@ -24,9 +24,7 @@ Every key starts with `dvgt2_ros.`; values are strings (JSON for structures):
 from __future__ import annotations
 
 from dataclasses import dataclass
-import hashlib
 import json
-from pathlib import Path
 from typing import Any, Mapping
 
 from dvgt2_ros.export.errors import ExportError
@@ -39,19 +37,6 @@ from dvgt2_ros.model.heads.trajectory_decoder import denormalize
 PREFIX = 'dvgt2_ros.'
 FORMAT = 'stream_step'
 FORMAT_VERSION = '1'
-MIB = 1 << 20
-
-
-def checkpoint_provenance(path: str | Path) -> dict[str, Any]:
-    """Identify a checkpoint cheaply: absolute path, size and the SHA-256 of its first MiB."""
-    path = Path(path).resolve()
-    try:
-        size = path.stat().st_size
-        with path.open('rb') as stream:
-            digest = hashlib.sha256(stream.read(MIB)).hexdigest()
-    except OSError as exc:
-        raise ExportError(f'cannot read checkpoint {str(path)!r}: {exc}') from None
-    return {'path': str(path), 'size_bytes': size, 'sha256_first_mib': digest}
 
 
 def untrained_provenance(seed: int) -> dict[str, Any]:
@@ -105,7 +90,7 @@ class StepMetadata:
     Attributes:
         layout: config, V, H, W, window and precision (the graph's I/O contract).
         parameters: parameter count of the exported model.
-        checkpoint: provenance (see `checkpoint_provenance` / `untrained_provenance`).
+        checkpoint: provenance (model.weights.checkpoint_fingerprint / untrained_provenance).
         anchors: anchor centres in metres.
         exporter: versions and opset.
         props: every dvgt2_ros.* entry, unparsed (keys without the prefix).

@@ -88,7 +88,7 @@ def export_step(model: DVGT2, layout: StepLayout, out: str | Path,
             aggregator are cast to half in place (the heads stay float32).
         layout: V, H, W, window and precision of the graph (its config must be the model's).
         out: the .onnx path (graphs over 2 GB get a `<name>.data` file beside it).
-        provenance: where the weights came from (metadata/checkpoint_provenance).
+        provenance: where the weights came from (model.weights.checkpoint_fingerprint).
         opset: default-domain opset, MIN_OPSET .. MAX_OPSET.
         progress: called with a short stage name as the export advances.
 

@@ -12,6 +12,7 @@ two. Any mismatch raises one ModelError listing the missing, unexpected and wron
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 from pathlib import Path
 from typing import Mapping
 
@@ -23,6 +24,27 @@ import torch
 EGO_STATUS_KEY = 'ego_pose_head.traj_pose_decoder.hist_encoding.weight'
 ANCHOR_KEY = 'ego_pose_head.traj_pose_decoder.norm_traj_anchor'
 SHOW = 5
+
+
+#: How much of a checkpoint is hashed: enough to tell checkpoints apart, fast for 6.8 GB files.
+FINGERPRINT_BYTES = 1 << 20
+
+
+def checkpoint_fingerprint(path: str | Path) -> dict[str, object]:
+    """Identify a checkpoint cheaply: absolute path, size and the sha256 of its first MiB.
+
+    Raises:
+        ModelError: the file cannot be read (named).
+    """
+    path = Path(path)
+    try:
+        size = path.stat().st_size
+        with path.open('rb') as f:
+            head = f.read(FINGERPRINT_BYTES)
+    except OSError as exc:
+        raise ModelError(f'cannot read checkpoint {str(path)!r}: {exc}') from None
+    return {'path': str(path.resolve()), 'bytes': size,
+            'sha256_first_mib': hashlib.sha256(head).hexdigest()}
 
 
 def read_state_dict(path: str | Path) -> dict[str, torch.Tensor]:

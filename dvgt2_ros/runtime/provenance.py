@@ -21,29 +21,10 @@ from typing import Any, Mapping
 
 import dvgt2_ros
 from dvgt2_ros.json_io import dumps, plain
-from dvgt2_ros.runtime.errors import RuntimeInputError
+from dvgt2_ros.model.weights import checkpoint_fingerprint
 
-#: How much of a checkpoint is hashed: enough to tell checkpoints apart, fast for 6.8 GB files.
-HASHED_BYTES = 1 << 20
 #: The key of the record in metadata.yaml custom_data and in the .npz.
 KEY = 'dvgt2_provenance'
-
-
-def checkpoint_fingerprint(path: str | Path) -> dict[str, Any]:
-    """Path, size and sha256 of the first MiB of a checkpoint file.
-
-    Raises:
-        RuntimeInputError: the file cannot be read.
-    """
-    path = Path(path)
-    try:
-        size = path.stat().st_size
-        with path.open('rb') as f:
-            head = f.read(HASHED_BYTES)
-    except OSError as exc:
-        raise RuntimeInputError(f'cannot read checkpoint {str(path)!r}: {exc}') from None
-    return {'path': str(path.resolve()), 'bytes': size,
-            'sha256_first_mib': hashlib.sha256(head).hexdigest()}
 
 
 def digest(value: Any) -> str:

@@ -2,14 +2,14 @@
 # SPDX-License-Identifier: Apache-2.0
 """The metadata an export carries: written, read back, provenance, refusals."""
 
-import hashlib
 import json
 
 from dvgt2_ros.export import ExportError, StepLayout
-from dvgt2_ros.export.metadata import (anchors_in_metres, build_metadata, checkpoint_provenance,
+from dvgt2_ros.export.metadata import (anchors_in_metres, build_metadata,
                                        parse_metadata, PREFIX, untrained_provenance)
 from dvgt2_ros.model import DVGT2Config, load_model
 from dvgt2_ros.model.heads.trajectory_decoder import default_anchors
+from dvgt2_ros.model.weights import checkpoint_fingerprint
 import numpy as np
 import pytest
 
@@ -41,19 +41,14 @@ def test_anchors_are_the_weights_anchors_in_metres(model):
     np.testing.assert_allclose(anchors['pose_translation_rdf_m'], pose, atol=1e-4)
 
 
-def test_checkpoint_provenance_hashes_the_first_mib(tmp_path):
-    data = bytes(range(256)) * 5000                        # 1.28 MB
+def test_a_checkpoint_provenance_marks_the_export_trained(tmp_path):
     path = tmp_path / 'ckpt.pt'
-    path.write_bytes(data)
-    provenance = checkpoint_provenance(path)
-    assert provenance == {'path': str(path.resolve()), 'size_bytes': len(data),
-                          'sha256_first_mib': hashlib.sha256(data[:1 << 20]).hexdigest()}
+    path.write_bytes(bytes(range(256)) * 5000)
+    provenance = checkpoint_fingerprint(path)
     assert not parse_metadata(build_metadata(
         load_model(DVGT2Config.preset('tiny')), StepLayout(DVGT2Config.preset('tiny'), 1, 32,
                                                            32, 2), provenance, {}),
         'x').untrained
-    with pytest.raises(ExportError, match='missing.pt'):
-        checkpoint_provenance(tmp_path / 'missing.pt')
 
 
 def test_bad_metadata_is_refused_naming_the_entry(model):

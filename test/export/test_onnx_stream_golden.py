@@ -11,9 +11,9 @@ error); measured for onnxruntime, float32, max over both batch elements and all 
 """
 
 from dvgt2_ros.export import export_step, ExportError, OnnxStream, StepLayout
-from dvgt2_ros.export.metadata import checkpoint_provenance
 from dvgt2_ros.model import StreamOptions
 from dvgt2_ros.model.golden import build, flat_outputs, load, max_error
+from dvgt2_ros.model.weights import checkpoint_fingerprint
 import numpy as np
 import pytest
 import torch
@@ -43,7 +43,7 @@ def export(golden, tmp_path_factory, window, ego_status=False):
     model = build(golden, ego_status=ego_status)
     out = tmp_path_factory.mktemp('golden') / f'golden_w{window}.onnx'
     export_step(model, StepLayout(model.config, 2, 32, 48, window), out,
-                checkpoint_provenance(golden / 'tiny_state_dict.safetensors'))
+                checkpoint_fingerprint(golden / 'tiny_state_dict.safetensors'))
     return out
 
 

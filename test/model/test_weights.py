@@ -3,9 +3,11 @@
 """Checkpoint formats, strict loading and the mismatch report."""
 
 import dataclasses
+import hashlib
 
 from dvgt2_ros.model import DVGT2Config, ModelError
-from dvgt2_ros.model.weights import EGO_STATUS_KEY, load_model, read_state_dict
+from dvgt2_ros.model.weights import (checkpoint_fingerprint, EGO_STATUS_KEY, load_model,
+                                     read_state_dict)
 import pytest
 from safetensors.torch import save_file
 import torch
@@ -93,3 +95,14 @@ def test_random_weights_are_deterministic():
     b = load_model(DVGT2Config.preset('tiny'), seed=4)
     c = load_model(DVGT2Config.preset('tiny'), seed=5)
     assert same_weights(a, b) and not same_weights(a, c)
+
+
+def test_checkpoint_fingerprint_hashes_the_first_mib(tmp_path):
+    data = bytes(range(256)) * 5000                        # 1.28 MB
+    path = tmp_path / 'ckpt.pt'
+    path.write_bytes(data)
+    assert checkpoint_fingerprint(path) == {
+        'path': str(path.resolve()), 'bytes': len(data),
+        'sha256_first_mib': hashlib.sha256(data[:1 << 20]).hexdigest()}
+    with pytest.raises(ModelError, match='missing.pt'):
+        checkpoint_fingerprint(tmp_path / 'missing.pt')
