@@ -189,7 +189,7 @@ class Dvgt2Node(Node):
         if not changes:
             return
         self.settings = settings_table.replace_settings(self.settings, changes)
-        self.pipeline.reconfigure(pipeline_options(self.settings))
+        self.pipeline.reconfigure(pipeline_options(self.settings, self.session.image_width))
 
     # -- worker ----------------------------------------------------------------------------------
     def _work(self) -> None:

@@ -52,8 +52,16 @@ def code_revision() -> dict[str, Any]:
     return record
 
 
-def provenance(settings, config, device: str, dtype: str, parameters: int,
-               producer: str) -> dict[str, Any]:
+def torch_weights(settings) -> dict[str, Any]:
+    """Describe the PyTorch backend's weights: the checkpoint, or seeded random weights."""
+    if not settings.checkpoint:
+        return {'untrained': True, 'checkpoint': None,
+                'note': f'UNTRAINED: seeded random weights (seed {settings.seed})'}
+    return {'untrained': False, 'checkpoint': checkpoint_fingerprint(settings.checkpoint)}
+
+
+def provenance(settings, config, device: str, dtype: str, parameters: int, producer: str,
+               weights: Mapping[str, Any] | None = None) -> dict[str, Any]:
     """Describe results computed with these settings and this model.
 
     Args:
@@ -63,18 +71,15 @@ def provenance(settings, config, device: str, dtype: str, parameters: int,
         dtype: resolved dtype.
         parameters: number of model parameters.
         producer: the program writing the result (e.g. 'run_bag').
+        weights: where the weights came from, with an `untrained` flag (default:
+            `torch_weights(settings)`; the onnxruntime backend passes its file's record).
 
     Returns:
         A JSON-able dict; `untrained` is True exactly when no checkpoint was loaded.
     """
     values = plain(dataclasses.asdict(settings))
-    untrained = not settings.checkpoint
-    weights = ({'untrained': True, 'checkpoint': None,
-                'note': f'UNTRAINED: seeded random weights (seed {settings.seed})'}
-               if untrained else
-               {'untrained': False, 'checkpoint': checkpoint_fingerprint(settings.checkpoint)})
     architecture = plain(dataclasses.asdict(config))
-    return {'producer': producer, **weights, 'preset': config.name,
+    return {'producer': producer, **(weights or torch_weights(settings)), 'preset': config.name,
             'config_digest': digest(architecture), 'parameters': int(parameters),
             'device': device, 'dtype': dtype, 'settings': values,
             'settings_digest': digest(values), **code_revision()}

@@ -10,14 +10,15 @@ from __future__ import annotations
 
 import time
 
+from dvgt2_ros.export import ExportError, OnnxStream
 from dvgt2_ros.model.config import config_from_official, DVGT2Config
 from dvgt2_ros.model.preprocess import TARGET_SIZE, target_size
 from dvgt2_ros.model.stream import DVGT2Stream, Frame, StreamOptions
-from dvgt2_ros.model.weights import load_model
+from dvgt2_ros.model.weights import checkpoint_fingerprint, load_model
 from dvgt2_ros.runtime.clouds import CloudFilter
 from dvgt2_ros.runtime.errors import RuntimeInputError
 from dvgt2_ros.runtime.pipeline import FramePipeline, PipelineOptions
-from dvgt2_ros.runtime.provenance import provenance
+from dvgt2_ros.runtime.provenance import provenance, torch_weights
 from dvgt2_ros.runtime.settings import options_for, Settings, UNTRAINED_IMAGE_WIDTH
 import torch
 
@@ -40,9 +41,15 @@ def image_width(settings: Settings) -> int:
     return TARGET_SIZE if settings.checkpoint else UNTRAINED_IMAGE_WIDTH
 
 
-def pipeline_options(settings: Settings) -> PipelineOptions:
-    """Build the camera pipeline's options (groups 'pipeline', 'cloud'); also for live sets."""
-    return PipelineOptions(**options_for(settings, 'pipeline'), image_width=image_width(settings),
+def pipeline_options(settings: Settings, width: int | None = None) -> PipelineOptions:
+    """Build the camera pipeline's options (groups 'pipeline', 'cloud'); also for live sets.
+
+    Args:
+        settings: validated settings.
+        width: the model input width the session settled on (default: `image_width`).
+    """
+    return PipelineOptions(**options_for(settings, 'pipeline'),
+                           image_width=width or image_width(settings),
                            cloud_filter=CloudFilter(**options_for(settings, 'cloud')))
 
 
@@ -76,16 +83,27 @@ class Session:
 
     def __init__(self, settings: Settings, camera_names: list[str] | None = None, model=None):
         self.settings = settings
-        self.untrained = not settings.checkpoint
+        self.device = resolve_device(settings.device)
+        start = time.perf_counter()
+        if settings.backend == 'onnxruntime':
+            self._open_onnx(settings, model)
+        else:
+            self._load_torch(settings, model)
+        self.load_seconds = time.perf_counter() - start
+        self.config = self.model.config
+        self.untrained = bool(self.weights['untrained'])
+        self.needs_ego_status = self.config.ego_head.enable_ego_status
+        self.pipeline = FramePipeline(self.stream, camera_names or list(settings.camera_topics),
+                                      pipeline_options(settings, self.image_width))
+
+    def _load_torch(self, settings: Settings, model) -> None:
         if settings.config_json:
             config = config_from_official(settings.config_json)
-        elif self.untrained:
+        elif not settings.checkpoint:
             config = DVGT2Config.preset('tiny')
         else:
             config = DVGT2Config.preset(settings.preset)
-        self.device = resolve_device(settings.device)
         self.dtype = resolve_dtype(settings.dtype, self.device)
-        start = time.perf_counter()
         if model is None:
             model = load_model(config, settings.checkpoint or None, self.device,
                                seed=settings.seed)
@@ -93,17 +111,45 @@ class Session:
             raise RuntimeInputError(f'the given model is a {model.config.name!r} model, the '
                                     f'settings ask for {config.name!r}')
         self.model = model
-        self.load_seconds = time.perf_counter() - start
-        self.config = self.model.config
-        self.parameters = sum(p.numel() for p in self.model.parameters())
-        self.needs_ego_status = self.config.ego_head.enable_ego_status
-        self.stream = DVGT2Stream(self.model, stream_options(settings, self.device, self.dtype))
-        self.pipeline = FramePipeline(self.stream, camera_names or list(settings.camera_topics),
-                                      pipeline_options(settings))
+        self.parameters = sum(p.numel() for p in model.parameters())
+        self.weights = torch_weights(settings)
+        self.image_width = image_width(settings)
+        self.stream = DVGT2Stream(model, stream_options(settings, self.device, self.dtype))
+
+    def _open_onnx(self, settings: Settings, model) -> None:
+        """Open an export_onnx file; refuse one whose views / width / window do not fit."""
+        if model is not None:
+            raise RuntimeInputError('a preloaded model applies to backend torch only')
+        if not settings.onnx_model:
+            raise RuntimeInputError("backend 'onnxruntime' needs onnx_model (an export_onnx "
+                                    'file)')
+        try:
+            options = stream_options(settings, self.device, 'float32')
+            self.stream = OnnxStream(settings.onnx_model, options,
+                                     views=len(settings.camera_topics))
+        except ExportError as exc:
+            raise RuntimeInputError(f'onnx_model {settings.onnx_model!r}: {exc}') from None
+        layout = self.stream.model.layout
+        if settings.image_width and settings.image_width != layout.width:
+            raise RuntimeInputError(f'onnx_model {settings.onnx_model!r} takes images '
+                                    f'{layout.width} wide, image_width is '
+                                    f'{settings.image_width}')
+        self.model = self.stream.model
+        self.dtype = layout.precision
+        self.parameters = self.model.metadata.parameters
+        checkpoint = self.model.metadata.checkpoint
+        self.weights = {'untrained': self.model.metadata.untrained,
+                        'checkpoint': checkpoint if 'path' in checkpoint else None,
+                        'onnx_model': checkpoint_fingerprint(settings.onnx_model)}
+        if self.weights['untrained']:
+            self.weights['note'] = f'UNTRAINED: {checkpoint.get("weights", "unknown weights")}'
+        self.image_width = layout.width
 
     def describe(self) -> str:
         """One line for the start-up log."""
         source = self.settings.checkpoint or 'random weights (UNTRAINED)'
+        if self.settings.backend == 'onnxruntime':
+            source = f'{self.settings.onnx_model} on onnxruntime ({self.model.describe()})'
         return (f'preset {self.config.name!r}, {self.parameters:,} parameters from {source} '
                 f'(loaded in {self.load_seconds:.1f} s), device {self.device}, dtype '
                 f'{self.dtype}, window {self.settings.window}, image width '
@@ -115,14 +161,18 @@ class Session:
     def provenance(self, producer: str) -> dict:
         """Return where this session's results come from (see runtime.provenance)."""
         return provenance(self.settings, self.config, self.device, self.dtype, self.parameters,
-                          producer)
+                          producer, self.weights)
 
     def warm_up(self, views: int | None = None) -> float:
         """Run one frame of grey images (then reset); return its milliseconds."""
         views = views or len(self.settings.camera_topics)
-        height, width = target_size(*WARMUP_CAMERA_HW, self.stream.options.preprocess_mode,
-                                    self.pipeline.options.image_width)
-        images = torch.full((views, 3, min(height, width), width), 0.5)
+        if self.settings.backend == 'onnxruntime':      # the file's one input size
+            height, width = self.model.layout.height, self.model.layout.width
+        else:
+            height, width = target_size(*WARMUP_CAMERA_HW, self.stream.options.preprocess_mode,
+                                        self.pipeline.options.image_width)
+            height = min(height, width)
+        images = torch.full((views, 3, height, width), 0.5)
         start = time.perf_counter()
         status = None
         if self.needs_ego_status:

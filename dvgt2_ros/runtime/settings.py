@@ -200,6 +200,11 @@ PARAMETERS: tuple[Parameter, ...] = (
               f'{TARGET_SIZE} (the training width) with a checkpoint, {UNTRAINED_IMAGE_WIDTH} '
               'without one (keeps the untrained tiny preset at 2 Hz on 2 CPU cores)',
               bounds=(0, 2048), check=_image_width),
+    Parameter('backend', 'torch', "Model runtime: 'torch' (PyTorch; checkpoint / preset) or "
+              "'onnxruntime' (the export_onnx file in onnx_model; its views, image width and "
+              'window must be the ones configured here)', choices=('torch', 'onnxruntime')),
+    Parameter('onnx_model', '', 'export_onnx file run by backend onnxruntime (CUDA or TensorRT '
+              'execution providers where available, else CPU)'),
     Parameter('jpeg_decoder', 'scaled', 'JPEG decoding: pil = full decode, bit-exact with the '
               'official loader; scaled = libjpeg-turbo DCT-domain decoding at the smallest '
               '1/2, 1/4 or 1/8 scale still >= the model input, then the same resize (about 2x '
@@ -262,6 +267,9 @@ def settings_from_mapping(values: Mapping[str, Any]) -> Settings:
     if not transports:
         transports = tuple('compressed' if t.rstrip('/').endswith('/compressed') else 'raw'
                            for t in topics)
+    if merged['backend'] == 'onnxruntime' and not merged['onnx_model']:
+        raise RuntimeInputError("backend 'onnxruntime' needs onnx_model: the file export_onnx "
+                                'wrote')
     if len(transports) != len(topics):
         raise RuntimeInputError(f'camera_transports must be empty or one of raw/compressed per '
                                 f'camera topic ({len(topics)} topics), got {list(transports)!r}')
