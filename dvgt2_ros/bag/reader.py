@@ -68,25 +68,34 @@ def read_messages(reader: AnyReader, path: str | Path, connections: Iterable | N
                   **kwargs) -> Iterator[tuple]:
     """Yield (connection, log time ns, raw CDR bytes) in log order; corrupt data is a BagError.
 
+    A damaged chunk can make rosbags end the iteration early without an error; when the whole
+    time range is read, the count is checked against the bag's own message counts, so lost
+    messages are reported instead of silently missing.
+
     Args:
         reader: an open reader (from open_bag).
         path: the bag, for the messages.
         connections: the connections to read (None: all).
         **kwargs: passed to AnyReader.messages (start, stop).
     """
-    iterator = reader.messages(connections=list(connections) if connections is not None
-                               else (), **kwargs)
+    chosen = list(connections) if connections is not None else list(reader.connections)
+    iterator = reader.messages(connections=chosen, **kwargs)
+    whole = kwargs.get('start') in (None, reader.start_time) and kwargs.get('stop') is None
+    expected = sum(c.msgcount for c in chosen) if whole else None
     count = 0
     while True:
         try:
             item = next(iterator)
         except StopIteration:
-            return
+            break
         except Exception as exc:  # noqa: B902 - a failure inside rosbags: corrupt data
             raise BagError(f'bag {str(path)!r} is corrupt after {count} message(s): '
                            f'{type(exc).__name__}: {one_line(exc, 200)}') from None
         count += 1
         yield item
+    if expected is not None and count < expected:
+        raise BagError(f'bag {str(path)!r} is damaged: it ends after {count} of the '
+                       f'{expected} messages its metadata lists')
 
 
 def deserialize(reader: AnyReader, raw: bytes, connection, path: str | Path):

@@ -346,6 +346,37 @@ def test_cli_errors_exit_2_naming_the_value(tmp_path):
         assert text in proc.stderr and 'Traceback' not in proc.stderr
 
 
+@pytest.mark.parametrize('kind', ['no_metadata', 'garbage_metadata', 'yaml_error_metadata',
+                                  'empty_folder', 'truncated_mcap', 'overwritten_mcap'])
+def test_a_broken_bag_is_one_line_and_exit_2(tmp_path, kind):
+    bag = tmp_path / 'bag'
+    write_bag(bag, extras=False, chatter=400)
+    mcap = next(bag.glob('*.mcap'))
+    data = mcap.read_bytes()
+    if kind == 'no_metadata':
+        (bag / 'metadata.yaml').unlink()
+    elif kind == 'garbage_metadata':
+        (bag / 'metadata.yaml').write_bytes(bytes(range(256)) * 30)
+    elif kind == 'yaml_error_metadata':
+        (bag / 'metadata.yaml').write_text('rosbag2_bagfile_information: [\n')
+    elif kind == 'empty_folder':
+        for child in bag.iterdir():
+            child.unlink()
+    elif kind == 'truncated_mcap':
+        mcap.write_bytes(data[:len(data) // 2])
+    else:
+        mcap.write_bytes(data[:2000] + bytes(range(256)) * 20 + data[2000 + 256 * 20:])
+    proc = subprocess.run([sys.executable, '-m', 'dvgt2_ros.ros.player', str(bag)], cwd=ROOT,
+                          env=ros_env(49), capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2, proc.stderr
+    # the damage may only show mid-playback (a damaged chunk): then it is the last line
+    last = proc.stderr.strip().splitlines()[-1]
+    assert last.startswith('play_bag: error: ') and 'Traceback' not in proc.stderr
+    assert str(bag) in last, proc.stderr
+    if kind != 'overwritten_mcap':
+        assert proc.stderr.count('\n') == 1, proc.stderr
+
+
 # -- real rclpy ------------------------------------------------------------------------------
 
 def test_in_process_mcap_plays_every_message_with_sim_time(tmp_path, session):
