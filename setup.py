@@ -13,8 +13,8 @@ PACKAGE = 'dvgt2_ros'
 EXECUTABLES = {
     'dvgt2_node': 'dvgt2_ros.ros.dvgt2_node:main',
     'dvgt2_echo': 'dvgt2_ros.ros.echo:main',
-    'nuscenes_to_bag': 'dvgt2_ros.bag.nuscenes:main',
-    'openscene_to_bag': 'dvgt2_ros.bag.openscene:main',
+    'nuscenes_to_bag': 'dvgt2_ros.fleet.nuscenes_to_bag:main',
+    'openscene_to_bag': 'dvgt2_ros.fleet.openscene_to_bag:main',
     'make_sample_scene': 'dvgt2_ros.bag.sample_scene:main',
     'play_bag': 'dvgt2_ros.ros.player:main',
     'run_bag': 'dvgt2_ros.ros.runner:main',
@@ -23,7 +23,12 @@ EXECUTABLES = {
     'benchmark_gpu': 'dvgt2_ros.benchmarks.gpu:main',
     'benchmark_checkpoint': 'dvgt2_ros.benchmarks.checkpoint:main',
     'cost_table': 'dvgt2_ros.benchmarks.cost_table:main',
-    'evaluate': 'dvgt2_ros.evaluation.evaluate:main',
+    'evaluate': 'dvgt2_ros.fleet.evaluate:main',
+    'run_fleet': 'dvgt2_ros.fleet.run_fleet:main',
+    'render_results': 'dvgt2_ros.viewer.render:main',
+    'dvgt2_viewer': 'dvgt2_ros.viewer.web:main',
+    'train': 'dvgt2_ros.training.train:main',
+    'export_onnx': 'dvgt2_ros.export.cli:main',
 }
 
 setup(

@@ -11,13 +11,20 @@ in (log time, rank, sequence) order by :func:`write_plan` through the atomic
 logs with a report per bag.
 
 The ``add_*`` steps plan the messages both datasets write the same way (camera info + image,
-map -> base_link, the per-key-frame ego messages, /tf_static).
+map -> base_link, the per-key-frame ego messages, /tf_static); the checks at the end
+(:func:`timestamp_us`, :func:`finite_array`, :func:`camera_matrix`, :func:`blob_path`,
+:func:`jpeg_size`) are what both converters apply to a dataset's values and files before planning
+them.
 """
 
 from __future__ import annotations
 
+import math
+import numbers
 from pathlib import Path
+import reprlib
 from typing import Callable, Iterable, NamedTuple, Optional, Sequence
+import warnings
 
 from dvgt2_ros.bag.builders import make_accel, make_camera_info, make_compressed_image
 from dvgt2_ros.bag.builders import make_odometry, make_path, make_string, make_tf_message
@@ -30,6 +37,7 @@ from dvgt2_ros.bag.writer import BagWriter
 from dvgt2_ros.geometry import matrix_to_quat
 from dvgt2_ros.json_io import dumps
 import numpy as np
+from PIL import Image, UnidentifiedImageError
 from tqdm import tqdm
 
 # Order of messages that share a stamp: transforms first (a reader can place everything that
@@ -249,3 +257,133 @@ def read_bytes(path: Path, what: str) -> bytes:
         return Path(path).read_bytes()
     except OSError as err:
         raise BagError(f'{str(path)!r}: cannot read {what}: {err.strerror}') from err
+
+
+# -- checking what the datasets hold --------------------------------------------------------------
+# Every value that reaches a message is checked here first, so that a bad dataset fails while the
+# plan is made (before a bag is opened) with one line naming the file, record and field.
+
+#: The latest stamp a message can carry: builtin_interfaces/Time holds int32 seconds.
+MAX_TIMESTAMP_US = 2 ** 31 * 1_000_000 - 1
+
+# A dataset value quoted in a message is bounded in depth and length: a crafted pickle can nest a
+# list 100 000 deep (repr() would fail) or hold millions of numbers.
+_QUOTE = reprlib.Repr()
+_QUOTE.maxlevel = 4
+_QUOTE.maxlist = _QUOTE.maxtuple = _QUOTE.maxset = _QUOTE.maxdict = 12
+_QUOTE.maxstring = _QUOTE.maxother = 200
+
+
+def quote(value) -> str:
+    """Return ``repr(value)`` for a message, bounded in depth and length (reprlib)."""
+    return _QUOTE.repr(value)
+
+
+def timestamp_us(value, where: str) -> int:
+    """Return a dataset timestamp as an int, microseconds.
+
+    Args:
+        value: the value as read (a JSON number, a pickled int or numpy integer).
+        where: names the file, record and field, for the message.
+
+    Raises:
+        BagError: naming ``where`` for anything but a whole, non-negative number of
+            microseconds that a builtin_interfaces/Time can carry.
+    """
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+        raise BagError(f'{where} is not a number of microseconds: {quote(value)}')
+    if isinstance(value, numbers.Integral):
+        t_us = int(value)
+    elif math.isfinite(value) and float(value).is_integer():
+        t_us = int(value)
+    else:
+        raise BagError(f'{where} is not a whole number of microseconds: {quote(value)}')
+    if not 0 <= t_us <= MAX_TIMESTAMP_US:
+        raise BagError(f'{where} {t_us!r} is outside 0 .. {MAX_TIMESTAMP_US} us (a message '
+                       'stamp holds int32 seconds)')
+    return t_us
+
+
+def finite_array(value, shape: tuple, where: str) -> np.ndarray:
+    """Return a dataset field as a float64 array, checked finite and of the given shape.
+
+    Args:
+        value: the value as read (nested lists, a numpy array).
+        shape: the shape it must have, e.g. (3,).
+        where: names the file, record and field, for the message.
+
+    Raises:
+        BagError: naming ``where`` for non-numbers, a wrong shape, NaN or inf.
+    """
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise BagError(f'{where} is not numeric: {quote(value)}') from None
+    if arr.shape != shape or not np.all(np.isfinite(arr)):
+        raise BagError(f'{where} must be finite with shape {shape}, got '
+                       f'{quote(arr.tolist() if arr.size <= 1000 else arr)}')
+    return arr
+
+
+def camera_matrix(value, where: str) -> np.ndarray:
+    """Return [3, 3] camera intrinsics (pixels), checked finite with positive focal lengths.
+
+    Raises:
+        BagError: naming ``where`` otherwise (a zero focal length makes every ray infinite).
+    """
+    k = finite_array(value, (3, 3), where)
+    if not (k[0, 0] > 0 and k[1, 1] > 0):
+        raise BagError(f'{where} needs focal lengths fx, fy > 0, got {quote(k.tolist())}')
+    return k
+
+
+def blob_path(root: Path, name, where: str) -> Path:
+    """Return ``root / name`` for a dataset's file name, which must stay inside ``root``.
+
+    An absolute name or one with '..' would make the converter embed any file of the machine.
+
+    Raises:
+        BagError: naming ``where`` for a non-string, empty, absolute or escaping name.
+    """
+    if not isinstance(name, str) or not name or Path(name).is_absolute() or (
+            '..' in Path(name).parts):
+        raise BagError(f'{where} is not a relative path inside {str(root)!r}: {quote(name)}')
+    return Path(root) / name
+
+
+def jpeg_size(path: Path) -> tuple:
+    """Return (width, height) of a JPEG file, checked to decode.
+
+    The header alone does not show a truncated or corrupt file, so the image is decoded too,
+    at 1/8 scale (PIL's draft mode: libjpeg still reads every entropy-coded byte but builds few
+    pixels). A header claiming more pixels than PIL's decompression-bomb limit is refused
+    before any decoding.
+
+    Raises:
+        BagError: for a missing or non-regular file (a FIFO would block), a file that is not a
+            JPEG, an oversized header, or an image that does not decode.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise BagError(f'{str(path)!r}: missing image')
+    if not path.is_file():
+        raise BagError(f'{str(path)!r}: not a regular file')
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter('error', Image.DecompressionBombWarning)
+            with Image.open(path) as img:
+                if img.format != 'JPEG':
+                    raise BagError(f'{str(path)!r}: not a JPEG (found {img.format!r})')
+                size = img.size
+                try:
+                    img.draft(img.mode, (1, 1))
+                    img.load()
+                except (OSError, SyntaxError, ValueError) as err:
+                    raise BagError(f'{str(path)!r}: the JPEG does not decode: {err}') from err
+    except UnidentifiedImageError:
+        raise BagError(f'{str(path)!r}: not a JPEG (not an image format PIL knows)') from None
+    except (Image.DecompressionBombError, Image.DecompressionBombWarning) as err:
+        raise BagError(f'{str(path)!r}: not a camera image: {err}') from None
+    except (OSError, SyntaxError, ValueError) as err:
+        raise BagError(f'{str(path)!r}: cannot read the JPEG header: {err}') from err
+    return size

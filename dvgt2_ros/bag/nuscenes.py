@@ -1,6 +1,6 @@
 # Copyright 2026 The dvgt2_ros Authors
 # SPDX-License-Identifier: Apache-2.0
-"""Convert nuScenes scenes into rosbag2 bags (``nuscenes_to_bag``), one bag folder per scene.
+"""Convert nuScenes scenes into rosbag2 bags, one bag folder per scene (the library).
 
 Reads the 13 JSON tables of ``<dataroot>/<version>/`` directly through
 :class:`~dvgt2_ros.bag.nuscenes_tables.NuScenesTables` (the nuscenes-devkit is not a
@@ -26,33 +26,40 @@ dependency) and writes, with log time = header stamp everywhere (topic names fro
 * with ``lidar=True``: ``/lidar_top/points`` sensor_msgs/PointCloud2 (x y z intensity ring,
   float32) at key frames.
 
+Before a bag is opened every value used is checked: each JPEG decodes (at 1/8 scale) and has the
+record's width x height; timestamps are whole microseconds; poses, calibrations, intrinsics, box
+sizes and every CAN bus pose message are finite (a NaN / inf is refused naming the record, not
+dropped: these values are the bag's ground truth, and a silently patched scene would be scored as
+if it were the dataset); quaternions are non-zero; tokens are strings; file names stay inside the
+dataroot.
+
 :func:`plan_scene` plans these in named steps (cameras, lidar, ego motion, key frames,
-transforms) on the shared plan of :mod:`dvgt2_ros.bag.convert`. Every problem with the
-dataset raises :class:`BagError` naming the file and the field.
+transforms) on the shared plan of :mod:`dvgt2_ros.bag.convert`; :func:`convert_scene` writes one
+scene's bag from already loaded tables (a fleet worker loads them once for many scenes),
+:func:`convert` several. Every problem with the dataset raises :class:`BagError` naming the file
+and the field. The ``nuscenes_to_bag`` command line lives in
+:mod:`dvgt2_ros.fleet.nuscenes_to_bag` (it can run the scenes as Ray tasks).
 """
 
 from __future__ import annotations
 
-import argparse
 from dataclasses import dataclass, field
 from pathlib import Path
 import re
-import sys
 from typing import Callable, NamedTuple, Optional
 
 from dvgt2_ros.bag.builders import make_delete_all_marker, make_marker, make_marker_array
 from dvgt2_ros.bag.builders import make_point_cloud
 from dvgt2_ros.bag.convert import add_camera_image, add_ego_frame, add_ego_transform
 from dvgt2_ros.bag.convert import add_static_transforms, convert_many, future_pose, Plan
-from dvgt2_ros.bag.convert import read_bytes, write_plan
+from dvgt2_ros.bag.convert import blob_path, camera_matrix, finite_array, jpeg_size
+from dvgt2_ros.bag.convert import quote, read_bytes, timestamp_us, write_plan
 from dvgt2_ros.bag.errors import BagError
 from dvgt2_ros.bag.nuscenes_tables import NuScenesTables, read_json_list
 from dvgt2_ros.bag.topics import BASE_FRAME, camera_frame_id
 from dvgt2_ros.bag.topics import COMMAND_LEFT, COMMAND_RIGHT, COMMAND_STRAIGHT, COMMAND_UNKNOWN
 from dvgt2_ros.bag.topics import GT_BOXES, LIDAR_POINTS, MAP_FRAME, NUSCENES_CAMERAS
 from dvgt2_ros.bag.topics import nuscenes_image_topic
-from dvgt2_ros.bag.writer import add_output_arguments
-from dvgt2_ros.cli import run_main
 from dvgt2_ros.geometry import matrix_to_quat, matrix_yaw
 from dvgt2_ros.model.ego_status import COMMANDS
 import numpy as np
@@ -123,6 +130,9 @@ def _key_frames(tables: NuScenesTables, scene: dict) -> tuple:
         for sd in tables.sample_data_of(sample['token']):
             channel = tables.channel(sd)
             key = tables.field('sample_data', sd, 'is_key_frame')
+            if not isinstance(key, bool):   # a string 'false' would count as a key frame
+                raise BagError(f'{tables.where("sample_data", sd, "is_key_frame")} is not true '
+                               f'or false: {quote(key)}')
             if channel in NUSCENES_CAMERAS:
                 if key:
                     if channel in cams:
@@ -141,11 +151,15 @@ def _key_frames(tables: NuScenesTables, scene: dict) -> tuple:
                            f'{missing!r}')
         ref = lidar if lidar is not None else cams[NUSCENES_CAMERAS[0]]
         trans, rot = tables.ego_pose(ref)
-        frames.append(_KeyFrame(index=i, sample=sample,
-                                t_us=int(tables.field('sample', sample, 'timestamp')),
-                                cameras=cams, lidar=lidar, ref=ref, translation=trans,
-                                rotation=rot))
-    sweeps.sort(key=lambda item: (int(tables.field('sample_data', item[1], 'timestamp')),
+        t_us = tables.timestamp('sample', sample)
+        if frames and t_us <= frames[-1].t_us:
+            # the ego future, the finite differences and the bag order all need time order
+            raise BagError(f'{tables.where("sample", sample, "timestamp")} {t_us!r} is not '
+                           f'after the previous sample {frames[-1].sample["token"]!r} '
+                           f'({frames[-1].t_us!r})')
+        frames.append(_KeyFrame(index=i, sample=sample, t_us=t_us, cameras=cams, lidar=lidar,
+                                ref=ref, translation=trans, rotation=rot))
+    sweeps.sort(key=lambda item: (tables.timestamp('sample_data', item[1]),
                                   NUSCENES_CAMERAS.index(item[0])))
     return frames, sweeps
 
@@ -175,12 +189,22 @@ def _static_calibration(tables: NuScenesTables, frames: list, sweeps: list) -> d
 
 
 def _intrinsics(tables: NuScenesTables, cs: dict, channel: str) -> np.ndarray:
-    k = np.asarray(tables.field('calibrated_sensor', cs, 'camera_intrinsic'), dtype=np.float64)
-    if k.shape != (3, 3):
-        raise BagError(f'{tables.file("calibrated_sensor")}: calibrated_sensor '
-                       f'{cs["token"]!r} ({channel}) field {"camera_intrinsic"!r} is not 3x3: '
-                       f'{k.tolist()!r}')
-    return k
+    return camera_matrix(tables.field('calibrated_sensor', cs, 'camera_intrinsic'),
+                         f'{tables.where("calibrated_sensor", cs, "camera_intrinsic")} '
+                         f'({channel})')
+
+
+def _image_size(tables: NuScenesTables, sd: dict) -> tuple:
+    """Return (width, height) of a camera sample_data record, checked positive whole numbers."""
+    size = []
+    for key in ('width', 'height'):
+        value = tables.field('sample_data', sd, key)
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not (
+                value > 0 and float(value).is_integer()):
+            raise BagError(f'{tables.where("sample_data", sd, key)} is not a positive whole '
+                           f'number of pixels: {quote(value)}')
+        size.append(int(value))
+    return tuple(size)
 
 
 def _read_lidar(path: Path) -> np.ndarray:
@@ -210,13 +234,19 @@ def load_can_pose(dataroot, scene_name: str) -> tuple:
     if not path.is_file():
         return None, f'{str(path)!r} does not exist'
     messages = read_json_list(path, 'CAN pose messages')
+    # Every message is checked, not only those nearest a key frame: a NaN / inf or a
+    # non-number anywhere means the file is damaged, and the values become ground truth
+    # (/ego/odom, /ego/accel), so the scene is refused naming the message rather than
+    # converted with silently patched motion.
     for i, msg in enumerate(messages):
         for key, size in (('utime', None), ('vel', 3), ('accel', 3), ('rotation_rate', 3)):
             if not isinstance(msg, dict) or key not in msg:
                 raise BagError(f'{str(path)!r}: message {i} has no field {key!r}')
-            if size is not None and np.asarray(msg[key]).shape != (size,):
-                raise BagError(f'{str(path)!r}: message {i} field {key!r} is not {size} '
-                               f'numbers: {msg[key]!r}')
+            where = f'{str(path)!r}: message {i} field {key!r}'
+            if size is None:
+                timestamp_us(msg[key], where)
+            else:
+                finite_array(msg[key], (size,), where)
     if not messages:
         return None, f'{str(path)!r} holds no messages'
     return sorted(messages, key=lambda m: m['utime']), f'{str(path)!r}'
@@ -375,12 +405,12 @@ def _boxes(tables: NuScenesTables, sample: dict, instance_ids: dict) -> list:
         inst = tables.ref('sample_annotation', ann, 'instance_token', 'instance')
         cat = tables.ref('instance', inst, 'category_token', 'category')
         name = tables.field('category', cat, 'name')
-        size = np.asarray(tables.field('sample_annotation', ann, 'size'), dtype=float)
+        if not isinstance(name, str):
+            raise BagError(f'{tables.where("category", cat, "name")} is not a string: '
+                           f'{quote(name)}')
+        size = finite_array(tables.field('sample_annotation', ann, 'size'), (3,),
+                            f'{tables.where("sample_annotation", ann, "size")} [w, l, h]')
         trans, _ = tables.rigid('sample_annotation', ann)
-        if size.shape != (3,):
-            raise BagError(f'{tables.file("sample_annotation")}: sample_annotation '
-                           f'{ann["token"]!r} field {"size"!r} is not [w, l, h]: '
-                           f'{size.tolist()!r}')
         marker_id = instance_ids.setdefault(inst['token'], len(instance_ids))
         boxes.append((name, marker_id, trans, list(ann['rotation']),
                       (size[1], size[0], size[2]), inst['token']))
@@ -406,7 +436,7 @@ class _EgoPoses:
 
     def add(self, sd: dict) -> None:
         """Record the ego pose of a sample_data, unless its stamp has one already."""
-        t_us = int(self.tables.field('sample_data', sd, 'timestamp'))
+        t_us = self.tables.timestamp('sample_data', sd)
         if t_us not in self.at_us:
             self.at_us[t_us] = self.tables.ego_pose(sd)
 
@@ -415,6 +445,10 @@ def _plan_cameras(plan: Plan, tables: NuScenesTables, frames: list, sweeps: list
                   calib: dict, ego_poses: _EgoPoses) -> int:
     """Plan CameraInfo + CompressedImage of every key-frame camera (then sweep) record.
 
+    Every JPEG is decoded (at 1/8 scale) now, so that an empty, garbage or truncated file
+    fails before a bag is opened, and its size must be the record's width x height (the
+    CameraInfo says so).
+
     Returns:
         the number of images.
     """
@@ -422,13 +456,18 @@ def _plan_cameras(plan: Plan, tables: NuScenesTables, frames: list, sweeps: list
         f.cameras.items(), key=lambda item: NUSCENES_CAMERAS.index(item[0]))]
     images += sweeps
     for channel, sd in images:
-        path = tables.dataroot / tables.field('sample_data', sd, 'filename')
+        path = blob_path(tables.dataroot, tables.field('sample_data', sd, 'filename'),
+                         tables.where('sample_data', sd, 'filename'))
         if not path.is_file():
             raise BagError(f'{str(path)!r}: missing image of sample_data {sd["token"]!r} '
                            f'({channel}, field {"filename"!r})')
-        t_ns = int(tables.field('sample_data', sd, 'timestamp')) * 1000
-        width = int(tables.field('sample_data', sd, 'width'))
-        height = int(tables.field('sample_data', sd, 'height'))
+        t_ns = tables.timestamp('sample_data', sd) * 1000
+        width, height = _image_size(tables, sd)
+        actual = jpeg_size(path)
+        if actual != (width, height):
+            raise BagError(f'{str(path)!r}: the JPEG is {actual[0]}x{actual[1]} but sample_data '
+                           f'{sd["token"]!r} ({channel}) fields {"width"!r}, {"height"!r} say '
+                           f'{width}x{height}')
         k = _intrinsics(tables, calib[channel][2], channel)
         add_camera_image(plan, t_ns, channel, nuscenes_image_topic(channel), path, width,
                          height, k)
@@ -444,11 +483,12 @@ def _plan_lidar(plan: Plan, tables: NuScenesTables, frames: list,
         if f.lidar is None:
             raise BagError(f'{tables.file("sample_data")}: sample {f.sample["token"]!r} has '
                            f'no {LIDAR_CHANNEL} key frame (needed with --lidar)')
-        path = tables.dataroot / tables.field('sample_data', f.lidar, 'filename')
+        path = blob_path(tables.dataroot, tables.field('sample_data', f.lidar, 'filename'),
+                         tables.where('sample_data', f.lidar, 'filename'))
         if not path.is_file():
             raise BagError(f'{str(path)!r}: missing point cloud of sample_data '
                            f'{f.lidar["token"]!r} ({LIDAR_CHANNEL}, field {"filename"!r})')
-        t_ns = int(tables.field('sample_data', f.lidar, 'timestamp')) * 1000
+        t_ns = tables.timestamp('sample_data', f.lidar) * 1000
         plan.add(t_ns, LIDAR_POINTS,
                  lambda t=t_ns, p=path: make_point_cloud(t, frame_id, _read_lidar(p)))
         ego_poses.add(f.lidar)
@@ -583,6 +623,36 @@ def convert_scene(tables: NuScenesTables, scene_name: str, out, *, storage: str 
     return report
 
 
+def scene_names(dataroot, version: str, scenes=None) -> list:
+    """Return the scenes to convert without loading the other tables (what a fleet driver needs).
+
+    Args:
+        dataroot: nuScenes root.
+        version: table folder, e.g. 'v1.0-mini'.
+        scenes: scene names; None or empty: every scene of the version, in table order.
+
+    Returns:
+        the scene names, in the order given.
+
+    Raises:
+        BagError: the scene table cannot be read, or a name is not in it (the known names are
+            listed).
+    """
+    path = Path(dataroot) / version / 'scene.json'
+    if not path.is_file():
+        raise BagError(f'{str(path)!r}: nuScenes scene table not found (check --dataroot and '
+                       '--version)')
+    known = [str(rec.get('name')) for rec in read_json_list(path, "table 'scene'")
+             if isinstance(rec, dict)]
+    if not scenes:
+        return known
+    unknown = [name for name in scenes if name not in known]
+    if unknown:
+        shown = ', '.join(sorted(known)[:12]) + (', ...' if len(known) > 12 else '')
+        raise BagError(f'{version}/scene.json: no scene named {unknown[0]!r} (known: {shown})')
+    return list(scenes)
+
+
 def convert(dataroot, version: str, out, *, scenes=None, storage: str = 'mcap',
             compress: str = 'none', sweeps: bool = False, lidar: bool = False,
             overwrite: bool = False, progress: bool = False,
@@ -616,59 +686,3 @@ def convert(dataroot, version: str, out, *, scenes=None, storage: str = 'mcap',
                              progress=progress)
 
     return convert_many(names, convert_one, unit='scene', progress=progress, on_done=on_scene)
-
-
-def build_parser() -> argparse.ArgumentParser:
-    """Return the argument parser of ``nuscenes_to_bag``."""
-    parser = argparse.ArgumentParser(
-        prog='nuscenes_to_bag',
-        description='Convert nuScenes scenes into rosbag2 bags (one folder per scene, named '
-                    'after it) with camera images, camera infos, /tf, /tf_static, ego '
-                    'odometry/acceleration (CAN bus, else finite differences), the GT-derived '
-                    'driving command, the 3 s ego future, GT boxes and frame tokens. Reads '
-                    'the JSON tables directly; the nuscenes-devkit is not needed.',
-        epilog='Example: nuscenes_to_bag --dataroot /data/nuscenes --version v1.0-mini '
-               '--out bags --scene scene-0103 --sweeps')
-    parser.add_argument('--dataroot', required=True, type=Path,
-                        help='nuScenes root holding <version>/, samples/, sweeps/, can_bus/')
-    parser.add_argument('--version', default='v1.0-mini',
-                        help='table folder (default: %(default)s)')
-    parser.add_argument('--out', required=True, type=Path,
-                        help='folder that receives one bag folder per scene')
-    parser.add_argument('--scene', nargs='+', metavar='NAME',
-                        help='scene names to convert (default: every scene of the version)')
-    parser.add_argument('--sweeps', action='store_true',
-                        help='write every ~12 Hz camera sweep, not only the 2 Hz key frames')
-    parser.add_argument('--lidar', action='store_true',
-                        help='also write LIDAR_TOP point clouds at key frames')
-    add_output_arguments(parser)
-    return parser
-
-
-def main(argv: Optional[list] = None) -> int:
-    """Command-line entry point of ``nuscenes_to_bag``; returns the exit code."""
-    args = build_parser().parse_args(argv)
-
-    def report(rep: SceneReport) -> None:
-        total = sum(rep.messages.values())
-        print(f'{rep.scene_name}: {rep.key_frames} key frames, {rep.images} images, '
-              f'{total} messages -> {rep.path}')
-        print(f'{rep.scene_name}: ego motion ({rep.ego_motion_source}) from '
-              f'{rep.ego_motion_detail}')
-        print(f'{rep.scene_name}: driving command: {rep.command_source} (derived from the GT '
-              'future, not available to a live system)')
-        sys.stdout.flush()
-
-    def body() -> int:
-        reports = convert(args.dataroot, args.version, args.out, scenes=args.scene,
-                          storage=args.storage, compress=args.compress, sweeps=args.sweeps,
-                          lidar=args.lidar, overwrite=args.overwrite,
-                          progress=not args.no_progress, on_scene=report)
-        print(f'converted {len(reports)} scene(s) into {args.out}')
-        return 0
-
-    return run_main('nuscenes_to_bag', body)
-
-
-if __name__ == '__main__':
-    sys.exit(main())

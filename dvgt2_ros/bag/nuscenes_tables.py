@@ -3,9 +3,10 @@
 """Read the 13 JSON tables of a nuScenes version, indexed by token, without the devkit.
 
 :class:`NuScenesTables` loads ``<dataroot>/<version>/*.json`` and follows tokens between
-tables; every missing table, record, field or dangling token raises :class:`BagError` naming
-the table file, the record and the field. The converter (:mod:`dvgt2_ros.bag.nuscenes`) reads
-the dataset only through it.
+tables; every missing table, record, field or dangling token, every value of the wrong type
+(a token that is not a string, a timestamp that is not a whole number of microseconds) and
+every NaN / inf in a pose raises :class:`BagError` naming the table file, the record and the
+field. The converter (:mod:`dvgt2_ros.bag.nuscenes`) reads the dataset only through it.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from dvgt2_ros.bag.convert import finite_array, quote, timestamp_us
 from dvgt2_ros.bag.errors import BagError
 from dvgt2_ros.errors import GeometryError
 from dvgt2_ros.geometry import quat_to_matrix
@@ -33,13 +35,13 @@ def read_json_list(path: Path, what: str) -> list:
         the list.
 
     Raises:
-        BagError: naming the file and what it is, for an unreadable file, invalid JSON or
-            anything but a list.
+        BagError: naming the file and what it is, for an unreadable file, invalid JSON
+            (nesting too deep for the decoder included) or anything but a list.
     """
     try:
         with open(path, encoding='utf-8') as f:
             rows = json.load(f)
-    except (OSError, ValueError) as err:
+    except (OSError, ValueError, RecursionError) as err:
         raise BagError(f'{str(path)!r}: cannot read {what}: {err}') from err
     if not isinstance(rows, list):
         raise BagError(f'{str(path)!r}: {what} is not a JSON list')
@@ -54,7 +56,9 @@ class NuScenesTables:
         version: table folder, e.g. 'v1.0-mini'.
 
     Raises:
-        BagError: for a missing folder or table, invalid JSON, or a record without token.
+        BagError: for a missing folder or table, invalid JSON, a record without a string
+            token or with a token another record of its table has, or a scene whose name is
+            not a plain folder name (it names the scene's bag folder).
     """
 
     def __init__(self, dataroot, version: str):
@@ -75,14 +79,49 @@ class NuScenesTables:
             for i, rec in enumerate(rows):
                 if not isinstance(rec, dict) or 'token' not in rec:
                     raise BagError(f"{str(path)!r}: record {i} has no field 'token'")
-                index[rec['token']] = rec
+                token = rec['token']
+                if not isinstance(token, str):
+                    raise BagError(f"{str(path)!r}: record {i} field 'token' is not a string: "
+                                   f'{quote(token)}')
+                if token in index:
+                    # two records behind one token: which one a reference means is unknowable
+                    raise BagError(f'{str(path)!r}: record {i} repeats token {token!r}')
+                index[token] = rec
             self.rows[name] = rows
             self.index[name] = index
+        self._check_scene_names()
         self._groups: dict[str, dict] = {}
+
+    def _check_scene_names(self) -> None:
+        """Check that every scene has a unique name usable as its bag's folder name."""
+        seen = set()
+        for rec in self.rows['scene']:
+            name = self.field('scene', rec, 'name')
+            if not isinstance(name, str) or not name or name.startswith('.') or any(
+                    c in name for c in '/\\\0'):
+                raise BagError(f'{self.where("scene", rec, "name")} is not a plain folder name '
+                               f'(it names the bag folder): {quote(name)}')
+            if name in seen:
+                raise BagError(f'{self.where("scene", rec, "name")} repeats scene name '
+                               f'{name!r}')
+            seen.add(name)
 
     def file(self, table: str) -> str:
         """Path of a table file relative to the dataroot, for messages."""
         return f'{self.version}/{table}.json'
+
+    def where(self, table: str, rec: dict, key: str) -> str:
+        """Name a record's field for messages: '<file>: <table> <token> field <key>'."""
+        return f'{self.file(table)}: {table} {rec.get("token")!r} field {key!r}'
+
+    def timestamp(self, table: str, rec: dict, key: str = 'timestamp') -> int:
+        """Return ``rec[key]`` as a timestamp, microseconds.
+
+        Raises:
+            BagError: naming the table file, record and field when it is missing or not a
+                whole, non-negative number of microseconds.
+        """
+        return timestamp_us(self.field(table, rec, key), self.where(table, rec, key))
 
     def field(self, table: str, rec: dict, key: str):
         """Return ``rec[key]``.
@@ -103,6 +142,9 @@ class NuScenesTables:
             BagError: naming both files and the field when the token is missing.
         """
         token = self.field(table, rec, key)
+        if not isinstance(token, str):
+            raise BagError(f'{self.where(table, rec, key)} is not a token string: '
+                           f'{quote(token)}')
         found = self.index[target].get(token)
         if found is None:
             raise BagError(f'{self.file(table)}: {table} {rec.get("token")!r} field {key!r} '
@@ -127,8 +169,9 @@ class NuScenesTables:
         """Return the samples of a scene, walked from first_sample_token along ``next``.
 
         Raises:
-            BagError: for a dangling or repeated token, a sample of another scene, or a scene
-                without samples.
+            BagError: for a dangling, repeated or non-string token, a sample of another
+                scene, a scene without samples, or a chain that does not end at the scene's
+                last_sample_token.
         """
         samples = []
         seen = set()
@@ -137,6 +180,9 @@ class NuScenesTables:
         prev = scene
         prev_table = 'scene'
         while token:
+            if not isinstance(token, str):
+                raise BagError(f'{self.where(prev_table, prev, field_name)} is not a token '
+                               f'string: {quote(token)}')
             if token in seen:
                 raise BagError(f'{self.file("sample")}: sample {token!r} repeats in the '
                                f'next-chain of scene {scene.get("name")!r}')
@@ -155,6 +201,12 @@ class NuScenesTables:
             token = self.field('sample', rec, 'next')
         if not samples:
             raise BagError(f'{self.file("scene")}: scene {scene.get("name")!r} has no samples')
+        last = scene.get('last_sample_token')
+        if last is not None and last != samples[-1]['token']:
+            # a chain cut short (an emptied 'next') would otherwise convert part of the scene
+            raise BagError(f'{self.where("scene", scene, "last_sample_token")} is '
+                           f'{quote(last)}, but the next-chain ends at sample '
+                           f'{samples[-1]["token"]!r} after {len(samples)} samples')
         return samples
 
     def sample_data_of(self, sample_token: str) -> list:
@@ -171,7 +223,11 @@ class NuScenesTables:
         if groups is None:
             groups = {}
             for rec in self.rows[table]:
-                groups.setdefault(self.field(table, rec, key), []).append(rec)
+                token = self.field(table, rec, key)
+                if not isinstance(token, str):
+                    raise BagError(f'{self.where(table, rec, key)} is not a token string: '
+                                   f'{quote(token)}')
+                groups.setdefault(token, []).append(rec)
             self._groups[table] = groups
         return groups
 
@@ -179,7 +235,11 @@ class NuScenesTables:
         """Sensor channel of a sample_data record (through calibrated_sensor and sensor)."""
         cs = self.ref('sample_data', sd, 'calibrated_sensor_token', 'calibrated_sensor')
         sensor = self.ref('calibrated_sensor', cs, 'sensor_token', 'sensor')
-        return self.field('sensor', sensor, 'channel')
+        channel = self.field('sensor', sensor, 'channel')
+        if not isinstance(channel, str):
+            raise BagError(f'{self.where("sensor", sensor, "channel")} is not a string: '
+                           f'{quote(channel)}')
+        return channel
 
     def ego_pose(self, sd: dict) -> tuple:
         """Return (translation [3], rotation [3, 3]) of a sample_data's ego pose (ego -> map)."""
@@ -196,16 +256,16 @@ class NuScenesTables:
         """Return (translation [3], rotation [3, 3]) of a record with translation + rotation.
 
         Raises:
-            BagError: naming the table, record and field for a malformed or zero rotation.
+            BagError: naming the table, record and field for a malformed, NaN / inf or zero
+                translation or rotation (w, x, y, z).
         """
-        trans = np.asarray(self.field(table, rec, 'translation'), dtype=np.float64)
-        quat = self.field(table, rec, 'rotation')
-        if trans.shape != (3,) or np.asarray(quat).shape != (4,):
-            raise BagError(f'{self.file(table)}: {table} {rec.get("token")!r} needs translation '
-                           f'[3] and rotation [4] (w, x, y, z), got {trans.tolist()!r}, '
-                           f'{quat!r}')
+        trans = finite_array(self.field(table, rec, 'translation'), (3,),
+                             self.where(table, rec, 'translation'))
+        quat = finite_array(self.field(table, rec, 'rotation'), (4,),
+                            self.where(table, rec, 'rotation'))
         try:
-            rot = quat_to_matrix(quat)
+            with np.errstate(over='ignore', invalid='ignore'):  # huge values: one error line
+                rot = quat_to_matrix(quat)
         except GeometryError as err:
             raise BagError(f'{self.file(table)}: {table} {rec.get("token")!r} field '
                            f'{"rotation"!r}: {err}') from None

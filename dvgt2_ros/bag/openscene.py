@@ -1,6 +1,6 @@
 # Copyright 2026 The dvgt2_ros Authors
 # SPDX-License-Identifier: Apache-2.0
-"""Convert OpenScene / NAVSIM logs into rosbag2 bags (``openscene_to_bag``), one bag per log.
+"""Convert OpenScene / NAVSIM logs into rosbag2 bags, one bag per log (the library).
 
 Input (datasets.md section 2): ``<data-root>/navsim_logs/<split>/<log>.pkl`` is a time-sorted
 list of 2 Hz frame dicts; camera JPEGs live at ``<data-root>/sensor_blobs/<split>/<data_path>``
@@ -11,6 +11,15 @@ forward, right, unknown]), ``lidar2ego_translation, lidar2ego_rotation`` and ``c
 {data_path, sensor2lidar_rotation (3x3), sensor2lidar_translation, cam_intrinsic (3x3),
 distortion (k1 k2 p1 p2 k3)}}`` for all 8 cameras; optional: ``scene_name, log_token,
 map_location, roadblock_ids``.
+
+The pkl is read with a restricted unpickler (:class:`_LogUnpickler`), not ``pickle.load``:
+unpickling can import and call anything a file names, so a crafted .pkl would run code. Only
+the globals a NAVSIM log uses are admitted -- numpy arrays, dtypes and scalars (numpy 1 and 2
+spellings) and the latin-1 bytes of pickle protocols <= 2 -- besides pickle's own builtin
+values (dict, list, tuple, str, bytes, int, float, bool, None); any other global is refused,
+naming it. Every value read is checked (types, timestamps, NaN / inf, zero quaternions, focal
+lengths, paths that stay inside sensor_blobs/) and every JPEG is decoded at 1/8 scale, so a bad
+log fails before a bag is opened.
 
 Output topics (log time = header stamp = frame timestamp):
 
@@ -26,32 +35,35 @@ Output topics (log time = header stamp = frame timestamp):
   in the current base_link, fewer at the log end or before a gap), ``/dataset/frame`` JSON.
 
 :func:`plan_log` plans these frame by frame (cameras, ego messages, then /tf_static) on the
-shared plan of :mod:`dvgt2_ros.bag.convert`; every problem raises :class:`BagError` naming the
-pkl, frame and key.
+shared plan of :mod:`dvgt2_ros.bag.convert`; :func:`convert_log` writes one log's bag (the unit a
+fleet worker runs), :func:`convert` several. Every problem raises :class:`BagError` naming the
+pkl, frame and key. The ``openscene_to_bag`` command line lives in
+:mod:`dvgt2_ros.fleet.openscene_to_bag` (it can run the logs as Ray tasks).
 """
 
 from __future__ import annotations
 
-import argparse
 from dataclasses import dataclass, field
+import io
+import math
+import numbers
 from pathlib import Path
 import pickle
-import sys
+import pickletools
+import re
 from typing import Callable, Optional
 
 from dvgt2_ros.bag.convert import add_camera_image, add_ego_frame, add_ego_transform
 from dvgt2_ros.bag.convert import add_static_transforms, convert_many, future_pose, Plan
-from dvgt2_ros.bag.convert import write_plan
+from dvgt2_ros.bag.convert import blob_path, camera_matrix, finite_array, jpeg_size
+from dvgt2_ros.bag.convert import quote, timestamp_us, write_plan
 from dvgt2_ros.bag.errors import BagError
 from dvgt2_ros.bag.topics import BASE_FRAME, camera_frame_id, COMMAND_UNKNOWN
 from dvgt2_ros.bag.topics import OPENSCENE_CAMERAS, openscene_image_topic
-from dvgt2_ros.bag.writer import add_output_arguments
-from dvgt2_ros.cli import run_main
 from dvgt2_ros.errors import GeometryError
 from dvgt2_ros.geometry import matrix_to_quat, quat_to_matrix
 from dvgt2_ros.model.ego_status import COMMANDS
 import numpy as np
-from PIL import Image, UnidentifiedImageError
 
 LIDAR_FRAME = 'lidar'
 FUTURE_STEPS = 8                 # NAVSIM: 8 poses at 0.5 s = 4 s
@@ -63,6 +75,214 @@ FRAME_KEYS = ('token', 'timestamp', 'log_name', 'scene_token', 'frame_idx',
               'driving_command', 'lidar2ego_translation', 'lidar2ego_rotation', 'cams')
 CAMERA_KEYS = ('data_path', 'sensor2lidar_rotation', 'sensor2lidar_translation',
                'cam_intrinsic', 'distortion')
+TEXT_KEYS = ('token', 'log_name', 'scene_token')                 # go into /dataset/frame
+OPTIONAL_TEXT_KEYS = ('log_token', 'scene_name', 'map_location')  # str or None
+# What a damaged or crafted pkl can make the unpickler raise (besides its own UnpicklingError).
+UNPICKLE_ERRORS = (OSError, EOFError, pickle.UnpicklingError, AttributeError, ImportError,
+                   IndexError, KeyError, TypeError, ValueError, OverflowError, MemoryError,
+                   RecursionError)
+
+
+# -- reading a log --------------------------------------------------------------------------------
+
+def _refuse(what: str):
+    raise pickle.UnpicklingError(f'{what}: a NAVSIM log holds only builtin values and plain '
+                                 'numpy arrays, so this file is damaged or crafted')
+
+
+def _latin1_bytes(text, encoding):
+    """Rebuild bytes the way pickle protocols <= 2 write them: _codecs.encode(text, 'latin1')."""
+    if not isinstance(text, str) or encoding not in ('latin1', 'latin-1'):
+        _refuse(f'refused _codecs.encode of a {type(text).__name__} with encoding {encoding!r}')
+    return text.encode('latin-1')
+
+
+def _empty_bytes():
+    """Rebuild b'' the way pickle protocols <= 2 write it: bytes() without arguments."""
+    return b''
+
+
+class _PickledDtype:
+    """A pickled numpy dtype, held back until it is checked (numpy never sees its raw state)."""
+
+    def __init__(self, spec, align=False, copy=True):
+        self.spec = spec
+        self.state = None
+
+    def __setstate__(self, state):
+        self.state = state
+
+    def resolve(self) -> np.dtype:
+        """Return the numpy dtype: a plain bool / number / string / object type only.
+
+        Raises:
+            pickle.UnpicklingError: for anything else (structured, sub-array, datetime, ...).
+        """
+        spec, state = self.spec, self.state
+        if not (isinstance(spec, str) and re.fullmatch(r'[biufcUSO][0-9]{1,4}', spec)):
+            _refuse(f'refused numpy dtype {quote(spec)}')
+        if state is not None and not (
+                isinstance(state, tuple) and len(state) in (8, 9) and state[0] in (3, 4)
+                and state[1] in ('<', '>', '|', '=') and state[2:5] == (None, None, None)):
+            _refuse(f'refused the state of numpy dtype {quote(spec)}')
+        dtype = np.dtype(spec)
+        return dtype if state is None or state[1] in '|=' else dtype.newbyteorder(state[1])
+
+
+def _dtype_of(value) -> np.dtype:
+    if not isinstance(value, _PickledDtype):
+        _refuse(f'refused a {type(value).__name__} where a numpy dtype belongs')
+    return value.resolve()
+
+
+def _shape_of(value) -> tuple:
+    if not (isinstance(value, tuple) and len(value) <= 32 and all(
+            isinstance(n, int) and not isinstance(n, bool) and n >= 0 for n in value)):
+        _refuse(f'refused array shape {quote(value)}')
+    return value
+
+
+class _PickledArray(np.ndarray):
+    """A numpy array from a log pickle, whose state is checked before numpy sets it.
+
+    numpy's own ``ndarray.__setstate__`` trusts the shape against the data it is given (an
+    object array with a short list crashes the process), so the state must match first.
+    """
+
+    def __setstate__(self, state):
+        if not (isinstance(state, tuple) and len(state) == 5 and state[0] == 1):
+            _refuse('refused the state of a numpy array')
+        _, shape, dtype, fortran, data = state
+        shape, dtype = _shape_of(shape), _dtype_of(dtype)
+        size = math.prod(shape)
+        if dtype.hasobject:
+            ok = isinstance(data, list) and len(data) == size
+        else:
+            ok = isinstance(data, (bytes, bytearray)) and len(data) == size * dtype.itemsize
+        if not ok:
+            _refuse(f'refused a numpy array of shape {shape} whose data does not fit it')
+        super().__setstate__((1, shape, dtype, bool(fortran), data))
+
+    def __repr__(self) -> str:
+        return repr(np.asarray(self))
+
+
+class _ArrayType:
+    """What the global numpy.ndarray unpickles to: a marker for :func:`_reconstruct` only."""
+
+
+def _reconstruct(subtype, shape, dtype):
+    """Start an array the way numpy pickles one (its state follows, see _PickledArray)."""
+    if subtype is not _ArrayType or math.prod(_shape_of(shape)) != 0:
+        _refuse('refused a numpy array that is not a plain, empty ndarray before its state')
+    return _PickledArray((0,), np.uint8)
+
+
+def _frombuffer(buf, dtype, shape, order):
+    """Rebuild an array the way numpy pickles one under protocol 5 (data, dtype, shape)."""
+    dtype, shape = _dtype_of(dtype), _shape_of(shape)
+    if dtype.hasobject or not isinstance(buf, (bytes, bytearray)) or order not in ('C', 'F') \
+            or len(buf) != math.prod(shape) * dtype.itemsize:
+        _refuse(f'refused a numpy array of shape {shape} whose data does not fit it')
+    return np.frombuffer(buf, dtype=dtype).reshape(shape, order=order)
+
+
+def _scalar(dtype, data):
+    """Rebuild a numpy scalar the way numpy pickles one (dtype, its bytes)."""
+    dtype = _dtype_of(dtype)
+    if dtype.hasobject:
+        return data
+    if not isinstance(data, bytes):
+        _refuse(f'refused a numpy {dtype} scalar made of a {type(data).__name__}')
+    if len(data) != dtype.itemsize:
+        _refuse(f'refused a numpy {dtype} scalar of {len(data)} bytes (it takes '
+                f'{dtype.itemsize})')
+    return np.frombuffer(data, dtype=dtype)[0]
+
+
+def _pickle_globals() -> dict:
+    """Return (module, name) -> object for every global a NAVSIM log pickle may name.
+
+    numpy pickles an array as _reconstruct(ndarray, (0,), dtype) plus its state (protocols
+    <= 4) or as _frombuffer(data, dtype, shape, order) (protocol 5), a scalar as
+    scalar(dtype, bytes), a dtype as dtype(spec, align, copy) plus its state, under
+    numpy.core (numpy 1) or numpy._core (numpy 2). Each resolves to a checking stand-in above,
+    not to numpy's own function. Protocols <= 2 (OpenMMLab's default for info pkls) spell
+    bytes as _codecs.encode(text, 'latin1') and bytes(), builtins as __builtin__.
+    """
+    allowed = {('numpy', 'ndarray'): _ArrayType, ('numpy', 'dtype'): _PickledDtype,
+               ('_codecs', 'encode'): _latin1_bytes}
+    for core in ('numpy.core', 'numpy._core'):
+        allowed[(f'{core}.multiarray', '_reconstruct')] = _reconstruct
+        allowed[(f'{core}.multiarray', 'scalar')] = _scalar
+        allowed[(f'{core}.numeric', '_frombuffer')] = _frombuffer
+    for builtins in ('builtins', '__builtin__'):
+        allowed[(builtins, 'bytes')] = _empty_bytes
+    return allowed
+
+
+class _LogUnpickler(pickle.Unpickler):
+    """Unpickle a NAVSIM log, admitting as globals only what :func:`_pickle_globals` lists.
+
+    ``pickle.load`` imports and calls whatever global a file names (``os.system`` included),
+    so a crafted .pkl would run code; a NAVSIM log needs nothing but pickle's builtin values
+    (dict, list, tuple, str, bytes, int, float, bool, None) and plain numpy arrays, dtypes and
+    scalars, so every other global is refused, naming it.
+    """
+
+    ALLOWED = _pickle_globals()
+
+    def find_class(self, module: str, name: str):
+        """Return an admitted global; refuse every other one.
+
+        Raises:
+            pickle.UnpicklingError: naming the refused global.
+        """
+        found = self.ALLOWED.get((module, name))
+        if found is None:
+            _refuse(f'refused global {module}.{name}')
+        return found
+
+
+def _check_opcodes(data: bytes) -> None:
+    """Refuse a pickle whose opcodes would make the unpickler allocate far beyond the file.
+
+    pickletools.genops parses every opcode without building anything and fails on a length
+    field longer than the data left; a memo index beyond the number of objects stored so far
+    is refused here, because the C unpickler sizes (and clears) its memo table by the largest
+    index, so one damaged byte could make it claim tens of GB.
+    """
+    stores = 0
+    for op, arg, pos in pickletools.genops(data):
+        if op.name in ('PUT', 'BINPUT', 'LONG_BINPUT'):
+            if not isinstance(arg, int) or not 0 <= arg <= stores:
+                _refuse(f'refused memo index {arg!r} at byte {pos} (only {stores} objects '
+                        'stored before it)')
+            stores += 1
+        elif op.name == 'MEMOIZE':
+            stores += 1
+
+
+def load_log(pkl: Path) -> list:
+    """Unpickle a NAVSIM log pkl with the restricted :class:`_LogUnpickler`.
+
+    The file is read whole and its opcodes checked first (:func:`_check_opcodes`), so that a
+    damaged length or memo index cannot make the unpickler claim more memory than the file
+    is worth.
+
+    Returns:
+        what the file holds (a list of frame dicts, if it is a log).
+
+    Raises:
+        BagError: naming the file, for an unreadable, damaged or refused pickle.
+    """
+    try:
+        data = Path(pkl).read_bytes()
+        _check_opcodes(data)
+        return _LogUnpickler(io.BytesIO(data)).load()
+    except UNPICKLE_ERRORS as err:
+        raise BagError(f'{str(pkl)!r}: cannot unpickle the log: {type(err).__name__}: '
+                       f'{err}') from None
 
 
 class _Log:
@@ -70,18 +290,14 @@ class _Log:
 
     def __init__(self, pkl: Path):
         self.pkl = pkl
-        try:
-            with open(pkl, 'rb') as f:
-                frames = pickle.load(f)  # trusted dataset file
-        except (OSError, pickle.UnpicklingError, EOFError, AttributeError,
-                ModuleNotFoundError) as err:
-            raise BagError(f'{str(pkl)!r}: cannot unpickle the log: {err}') from err
+        frames = load_log(pkl)
         if not isinstance(frames, list) or not frames:
             raise BagError(f'{str(pkl)!r}: expected a non-empty list of frame dicts')
         self.frames = frames
         for i, frame in enumerate(frames):
             self._check_keys(i, frame)
-        times = [int(self.value(i, 'timestamp')) for i in range(len(frames))]
+        times = [timestamp_us(self.value(i, 'timestamp'), f'{self.where(i)} key {"timestamp"!r}')
+                 for i in range(len(frames))]
         for i in range(1, len(times)):
             if times[i] <= times[i - 1]:
                 raise BagError(f'{str(pkl)!r}: frame {i} (token {frames[i]["token"]!r}) '
@@ -91,7 +307,7 @@ class _Log:
 
     def where(self, i: int) -> str:
         """Describe frame ``i`` for error messages."""
-        return f'{str(self.pkl)!r}: frame {i} (token {self.frames[i].get("token")!r})'
+        return f'{str(self.pkl)!r}: frame {i} (token {quote(self.frames[i].get("token"))})'
 
     def _check_keys(self, i: int, frame) -> None:
         if not isinstance(frame, dict):
@@ -100,6 +316,15 @@ class _Log:
         for key in FRAME_KEYS:
             if key not in frame:
                 raise BagError(f'{self.where(i)} has no key {key!r}')
+        for key in TEXT_KEYS + OPTIONAL_TEXT_KEYS:
+            value = frame.get(key)
+            if not isinstance(value, str) and (key in TEXT_KEYS or value is not None):
+                raise BagError(f'{self.where(i)} key {key!r} is not a string: '
+                               f'{quote(value)}')
+        if isinstance(frame['frame_idx'], bool) or not isinstance(frame['frame_idx'],
+                                                                  numbers.Integral):
+            raise BagError(f'{self.where(i)} key {"frame_idx"!r} is not an integer: '
+                           f'{quote(frame["frame_idx"])}')
         cams = frame['cams']
         if not isinstance(cams, dict):
             raise BagError(f'{self.where(i)} key {"cams"!r} is not a dict')
@@ -107,6 +332,9 @@ class _Log:
             if cam not in cams:
                 raise BagError(f'{self.where(i)} key {"cams"!r} has no camera {cam!r} '
                                f'(all 8 are required: {list(OPENSCENE_CAMERAS)})')
+            if not isinstance(cams[cam], dict):
+                raise BagError(f'{self.where(i)} cams[{cam!r}] is not a dict: '
+                               f'{quote(cams[cam])}')
             for key in CAMERA_KEYS:
                 if key not in cams[cam]:
                     raise BagError(f'{self.where(i)} cams[{cam!r}] has no key {key!r}')
@@ -123,14 +351,7 @@ class _Log:
         """
         raw = self.frames[i]['cams'][cam][key] if cam else self.frames[i][key]
         name = f'cams[{cam!r}][{key!r}]' if cam else repr(key)
-        try:
-            arr = np.asarray(raw, dtype=np.float64)
-        except (TypeError, ValueError):
-            raise BagError(f'{self.where(i)} key {name} is not numeric: {raw!r}') from None
-        if arr.shape != shape or not np.all(np.isfinite(arr)):
-            raise BagError(f'{self.where(i)} key {name} must be finite with shape {shape}, '
-                           f'got {arr.tolist()!r}')
-        return arr
+        return finite_array(raw, shape, f'{self.where(i)} key {name}')
 
     def pose(self, i: int) -> tuple:
         """Return (translation [3], rotation [3, 3]) of ego -> map (ego2global)."""
@@ -139,7 +360,8 @@ class _Log:
 
     def _rot(self, i: int, key: str) -> np.ndarray:
         try:
-            return quat_to_matrix(self.array(i, key, (4,)))
+            with np.errstate(over='ignore', invalid='ignore'):  # huge values: one error line
+                return quat_to_matrix(self.array(i, key, (4,)))
         except GeometryError as err:
             raise BagError(f'{self.where(i)} key {key!r}: {err}') from None
 
@@ -151,7 +373,8 @@ class _Log:
         """Return (translation [3], rotation [3, 3]) of camera (optical) -> lidar."""
         rot = self.array(i, 'sensor2lidar_rotation', (3, 3), cam)
         try:
-            matrix_to_quat(rot)
+            with np.errstate(over='ignore', invalid='ignore'):  # huge values: one error line
+                matrix_to_quat(rot)
         except GeometryError as err:
             raise BagError(f'{self.where(i)} cams[{cam!r}][{"sensor2lidar_rotation"!r}]: '
                            f'{err}') from None
@@ -190,23 +413,6 @@ def _check_static(log: _Log) -> tuple:
     return l2e, s2l
 
 
-def jpeg_size(path: Path) -> tuple:
-    """Return (width, height) from a JPEG header (the pixels are not decoded).
-
-    Raises:
-        BagError: for a missing file or one that is not a JPEG.
-    """
-    try:
-        with Image.open(path) as img:
-            if img.format != 'JPEG':
-                raise BagError(f'{str(path)!r}: not a JPEG (found {img.format!r})')
-            return img.size
-    except FileNotFoundError:
-        raise BagError(f'{str(path)!r}: missing image') from None
-    except (OSError, UnidentifiedImageError) as err:
-        raise BagError(f'{str(path)!r}: cannot read the JPEG header: {err}') from err
-
-
 def _future(log: _Log, i: int, poses: list) -> list:
     """Next up to 8 frames of frame ``i`` in its base_link, stopping at a gap in the log."""
     t0, r0 = poses[i]
@@ -234,16 +440,18 @@ class LogReport:
 
 
 def _plan_cameras(plan: Plan, log: _Log, i: int, blobs: Path) -> int:
-    """Plan CameraInfo + CompressedImage of the 8 cameras of frame ``i`` (JPEG headers read now).
+    """Plan CameraInfo + CompressedImage of the 8 cameras of frame ``i`` (JPEGs decoded now).
 
     Returns:
         the number of images.
     """
     t_ns = log.times_us[i] * 1000
     for cam in OPENSCENE_CAMERAS:
-        path = blobs / str(log.frames[i]['cams'][cam]['data_path'])
+        path = blob_path(blobs, log.frames[i]['cams'][cam]['data_path'],
+                         f'{log.where(i)} key cams[{cam!r}][{"data_path"!r}]')
         width, height = jpeg_size(path)
-        k = log.array(i, 'cam_intrinsic', (3, 3), cam)
+        k = camera_matrix(log.array(i, 'cam_intrinsic', (3, 3), cam),
+                          f'{log.where(i)} key cams[{cam!r}][{"cam_intrinsic"!r}]')
         d = log.array(i, 'distortion', (5,), cam)
         add_camera_image(plan, t_ns, cam, openscene_image_topic(cam), path, width, height, k, d)
     return len(OPENSCENE_CAMERAS)
@@ -400,48 +608,3 @@ def convert(data_root, split: str, out, *, logs=None, storage: str = 'mcap',
                            overwrite=overwrite, progress=progress)
 
     return convert_many(names, convert_one, unit='log', progress=progress, on_done=on_log)
-
-
-def build_parser() -> argparse.ArgumentParser:
-    """Return the argument parser of ``openscene_to_bag``."""
-    parser = argparse.ArgumentParser(
-        prog='openscene_to_bag',
-        description='Convert OpenScene / NAVSIM logs (navsim_logs/<split>/<log>.pkl + '
-                    'sensor_blobs/<split>/) into rosbag2 bags, one folder per log named after '
-                    'it: 8 distorted camera JPEGs with CameraInfo (plumb_bob), /tf_static '
-                    '(lidar2ego, sensor2lidar), /tf, ego odometry/acceleration, the NAVSIM '
-                    'driving command, the 4 s ego future and frame tokens.',
-        epilog='Example: openscene_to_bag --data-root $OPENSCENE_DATA_ROOT --split mini '
-               '--out bags --log 2021.05.12.22.00.38_veh-35_01008_01518')
-    parser.add_argument('--data-root', required=True, type=Path,
-                        help='folder holding navsim_logs/ and sensor_blobs/')
-    parser.add_argument('--split', required=True, help='split name, e.g. mini, trainval, test')
-    parser.add_argument('--out', required=True, type=Path,
-                        help='folder that receives one bag folder per log')
-    parser.add_argument('--log', nargs='+', metavar='NAME',
-                        help='log names (pkl stems) to convert (default: every log of the split)')
-    add_output_arguments(parser)
-    return parser
-
-
-def main(argv: Optional[list] = None) -> int:
-    """Command-line entry point of ``openscene_to_bag``; returns the exit code."""
-    args = build_parser().parse_args(argv)
-
-    def report(rep: LogReport) -> None:
-        print(f'{rep.log_name}: {rep.frames} frames, {rep.images} images, '
-              f'{sum(rep.messages.values())} messages -> {rep.path}')
-        sys.stdout.flush()
-
-    def body() -> int:
-        reports = convert(args.data_root, args.split, args.out, logs=args.log,
-                          storage=args.storage, compress=args.compress,
-                          overwrite=args.overwrite, progress=not args.no_progress, on_log=report)
-        print(f'converted {len(reports)} log(s) into {args.out}')
-        return 0
-
-    return run_main('openscene_to_bag', body)
-
-
-if __name__ == '__main__':
-    sys.exit(main())

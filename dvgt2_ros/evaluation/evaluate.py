@@ -4,6 +4,7 @@
 
     evaluate BAG_OR_FOLDER [...] --params-file config/nuscenes.yaml [-p NAME:=VALUE ...]
              --out DIR [--results-npz existing.npz]
+    evaluate --results FLEET_DIR --out DIR [--workers N | --address ADDR]
 
 For every bag (a folder of bags means every sub-folder holding a ``metadata.yaml``) the node's
 pipeline is run offline with :func:`dvgt2_ros.ros.runner.run` (point maps kept), or the per-frame
@@ -22,6 +23,10 @@ mean over scenes of each metric, the sum of each ``n_*`` count), ``metrics.json`
 units, conventions, the summary and the settings, the checkpoint or ``'untrained'``),
 ``summary.md``, ``<scene>_trajectory.png`` and ``<scene>_depth.png``, ``trajectory.json``.
 Without a checkpoint the tiny model runs with random weights: the outputs say so, loudly.
+``--results FLEET_DIR`` scores a ``run_fleet --npz --npz-points`` output instead, one
+:class:`ScoreJob` per bag through :func:`score_job`, in parallel on Ray: that option belongs to
+the installed ``evaluate`` executable, :mod:`dvgt2_ros.fleet.evaluate` (this layer cannot import
+Ray), which reuses this parser, the scoring and :func:`report` unchanged.
 Exit codes: 0 done, 2 bad arguments or input (a bag, a results npz, a parameter), 1 internal
 failure (:mod:`dvgt2_ros.cli`).
 """
@@ -29,6 +34,7 @@ failure (:mod:`dvgt2_ros.cli`).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 from pathlib import Path
 import sys
 import tempfile
@@ -41,7 +47,7 @@ from dvgt2_ros.evaluation.ground_truth import read_ground_truth
 from dvgt2_ros.evaluation.report import (describe_model, REPORT_FILES, untrained_note,
                                          write_outputs)
 from dvgt2_ros.evaluation.results import load_provenance, load_results
-from dvgt2_ros.evaluation.scoring import CLOUD_POINTS, evaluate_scene
+from dvgt2_ros.evaluation.scoring import CLOUD_POINTS, evaluate_scene, SceneResult
 from dvgt2_ros.ros.runner import run as run_bag
 from dvgt2_ros.runtime.settings import load_settings, parse_overrides, Settings
 from tqdm import tqdm
@@ -104,11 +110,12 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
         epilog='Example: evaluate bags/ --params-file config/nuscenes.yaml '
                '-p checkpoint:=dvgt2.pt --out results/eval')
-    parser.add_argument('bags', nargs='+', type=Path, metavar='BAG_OR_FOLDER',
+    parser.add_argument('bags', nargs='*', type=Path, metavar='BAG_OR_FOLDER',
                         help='bag folder / file, or a folder of bags (its sub-folders with a '
-                             'metadata.yaml)')
-    parser.add_argument('--params-file', type=Path, required=True,
-                        help="the node's ROS parameter file (e.g. config/nuscenes.yaml)")
+                             'metadata.yaml); at least one')
+    parser.add_argument('--params-file', type=Path,
+                        help="the node's ROS parameter file (e.g. config/nuscenes.yaml); "
+                             'required')
     parser.add_argument('-p', '--param', action='append', default=[], metavar='NAME:=VALUE',
                         help='override one parameter, as with --ros-args -p (repeatable)')
     parser.add_argument('--out', type=Path, required=True, help='output folder')
@@ -160,20 +167,77 @@ def _evaluate(args, settings: Settings, bags: list[Path]) -> int:
             note = untrained_note(describe_model(source, records))
             if note and len(records) == 1:
                 tqdm.write(f'{PROG}: WARNING: {note[0]}: {note[1]}', file=sys.stderr)
-            try:
-                scene = evaluate_scene(name, results, gt, settings.camera_topics,
-                                       depth_type=args.depth_type,
-                                       cloud_points=args.cloud_points, progress=progress)
-            except EvaluationError as exc:
-                raise EvaluationError(f'scene {name!r}: {exc}') from None
+            scene = score_scene(name, results, gt, settings.camera_topics,
+                                depth_type=args.depth_type, cloud_points=args.cloud_points,
+                                progress=progress)
             scenes.append(scene)
-            row = scene.row
-            tqdm.write(f'{PROG}: {name}: {row["frames"]} frames; L2 avg 3 s '
-                       f'{row["l2_avg_3s"]:.3f} m, AUC@{AUC_THRESHOLD_DEG} '
-                       f'{row[f"pose_auc{AUC_THRESHOLD_DEG}_pct"]:.1f} %, Abs Rel '
-                       f'{row["depth_abs_rel"]:.3f}' + (' (UNTRAINED)' if note else ''))
+            tqdm.write(scene_line(scene, bool(note)))
     model = describe_model(source, records, args.results_npz)
-    written = write_outputs(args.out, scenes, model, settings, args.depth_type, progress)
+    return report(args, scenes, model, settings)
+
+
+def score_scene(name: str, results: dict, gt, camera_topics, *, depth_type: str,
+                cloud_points: int, progress: bool = False) -> SceneResult:
+    """Score one scene (:func:`evaluate_scene`), naming the scene in any error.
+
+    Raises:
+        EvaluationError: ``scene 'NAME': ...``.
+    """
+    try:
+        return evaluate_scene(name, results, gt, camera_topics, depth_type=depth_type,
+                              cloud_points=cloud_points, progress=progress)
+    except EvaluationError as exc:
+        raise EvaluationError(f'scene {name!r}: {exc}') from None
+
+
+@dataclasses.dataclass(frozen=True)
+class ScoreJob:
+    """One scene to score from results on disk: what a parallel scorer sends to a worker.
+
+    Args:
+        name: the scene's name (its row).
+        bag: the converted bag holding the ground truth.
+        npz: the results (``run_bag --npz --npz-points``, or run_fleet's ``<bag>.npz``).
+        camera_topics: image topics in view order (the settings the results were made with).
+        depth_type: ``'ray'`` or ``'z'``.
+        cloud_points: points kept per cloud.
+        max_frames: score only the first frames (0: all).
+    """
+
+    name: str
+    bag: Path
+    npz: Path
+    camera_topics: tuple
+    depth_type: str = 'ray'
+    cloud_points: int = CLOUD_POINTS
+    max_frames: int = 0
+
+
+def score_job(job: ScoreJob) -> SceneResult:
+    """Read a scene's ground truth and results and score them (one parallel work item).
+
+    Raises:
+        EvaluationError: bad ground truth or results, naming the scene or the file.
+    """
+    gt = read_ground_truth(job.bag, list(job.camera_topics))
+    results = load_results(job.npz, job.max_frames)
+    return score_scene(job.name, results, gt, list(job.camera_topics),
+                       depth_type=job.depth_type, cloud_points=job.cloud_points)
+
+
+def scene_line(scene: SceneResult, untrained: bool) -> str:
+    """Return the one line printed for a scored scene."""
+    row = scene.row
+    return (f'{PROG}: {row["scene"]}: {row["frames"]} frames; L2 avg 3 s '
+            f'{row["l2_avg_3s"]:.3f} m, AUC@{AUC_THRESHOLD_DEG} '
+            f'{row[f"pose_auc{AUC_THRESHOLD_DEG}_pct"]:.1f} %, Abs Rel '
+            f'{row["depth_abs_rel"]:.3f}' + (' (UNTRAINED)' if untrained else ''))
+
+
+def report(args, scenes: list[SceneResult], model: dict, settings: Settings) -> int:
+    """Write the outputs of scored scenes into ``args.out`` and say so; return 0."""
+    written = write_outputs(args.out, scenes, model, settings, args.depth_type,
+                            not args.no_progress)
     print(f'{PROG}: {len(scenes)} scene(s) -> {args.out} ({", ".join(sorted(written))})')
     return 0
 
@@ -192,10 +256,19 @@ def check_output_folder(out: Path, overwrite: bool) -> None:
                          'pass --overwrite to replace it')
 
 
-def _run(args) -> int:
-    """Check the arguments, find the bags and evaluate them (under :func:`run_main`)."""
+def check_scoring_arguments(args) -> None:
+    """Check the scoring options shared by every way of evaluating (UsageError)."""
     if args.cloud_points <= 0 or args.max_frames < 0:
         raise UsageError('--cloud-points must be positive and --max-frames >= 0')
+
+
+def _run(args) -> int:
+    """Check the arguments, find the bags and evaluate them (under :func:`run_main`)."""
+    check_scoring_arguments(args)
+    if not args.bags:
+        raise UsageError('give at least one BAG_OR_FOLDER')
+    if args.params_file is None:
+        raise UsageError('--params-file is required')
     check_output_folder(args.out, args.overwrite)
     parse_overrides(args.param)   # a malformed -p fails before any bag is read
     bags = find_bags(args.bags)

@@ -2,12 +2,15 @@
 # SPDX-License-Identifier: Apache-2.0
 """Tests of dvgt2_ros.bag.convert: plan order, shared planning steps, write and convert loops."""
 
+import io
+
 from dvgt2_ros.bag import BagError
 from dvgt2_ros.bag import builders as b
 from dvgt2_ros.bag import convert as c
 from dvgt2_ros.bag.topics import COMMAND_LEFT, COMMAND_RIGHT, COMMAND_STRAIGHT, COMMAND_UNKNOWN
 from dvgt2_ros.model.ego_status import COMMANDS
 import numpy as np
+from PIL import Image
 import pytest
 from scipy.spatial.transform import Rotation
 
@@ -148,3 +151,123 @@ def test_read_bytes_names_the_file(tmp_path):
     assert c.read_bytes(path, 'point cloud') == b'\x00\x01'
     with pytest.raises(BagError, match=r"'.*missing\.bin': cannot read point cloud"):
         c.read_bytes(tmp_path / 'missing.bin', 'point cloud')
+
+
+# -- the checks on dataset values and files -------------------------------------------------------
+
+def _jpeg_bytes(width=64, height=36, **save):
+    pixels = (np.random.default_rng(0).random((height, width, 3)) * 255).astype(np.uint8)
+    buf = io.BytesIO()
+    Image.fromarray(pixels).save(buf, 'JPEG', quality=90, **save)
+    return buf.getvalue()
+
+
+def jpeg_claiming(width, height, data=None):
+    """Return a valid small JPEG whose frame header (SOF0) claims another size."""
+    data = bytearray(data or _jpeg_bytes())
+    sof = data.find(b'\xff\xc0')
+    data[sof + 5:sof + 9] = height.to_bytes(2, 'big') + width.to_bytes(2, 'big')
+    return bytes(data)
+
+
+def test_quote_bounds_what_a_message_quotes():
+    deep = []
+    inner = deep
+    for _ in range(100_000):        # repr() of this raises RecursionError
+        inner.append([])
+        inner = inner[0]
+    assert c.quote(deep) == '[[[[[...]]]]]'
+    assert c.quote(['a', 'b', 'c']) == repr(['a', 'b', 'c'])
+    assert len(c.quote(list(range(10 ** 6)))) < 100 and len(c.quote('x' * 10 ** 6)) < 210
+    with pytest.raises(BagError) as err:
+        c.finite_array([['x'], deep], (3,), 't')
+    assert str(err.value) == "t is not numeric: [['x'], [[[[...]]]]]"
+
+
+def test_timestamp_us_takes_whole_microseconds_and_names_the_rest():
+    where = "v1.0-mini/sample.json: sample 'abc' field 'timestamp'"
+    assert c.timestamp_us(1533151603512404, where) == 1533151603512404
+    assert c.timestamp_us(np.int64(7), where) == 7
+    assert c.timestamp_us(1.533e15, where) == 1533000000000000      # a whole float is fine
+    assert type(c.timestamp_us(np.uint32(5), where)) is int
+    for bad, reason in (('noon', 'is not a number of microseconds'),
+                        (None, 'is not a number of microseconds'),
+                        (True, 'is not a number of microseconds'),
+                        ([1], 'is not a number of microseconds'),
+                        (1.5, 'is not a whole number of microseconds'),
+                        (float('nan'), 'is not a whole number of microseconds'),
+                        (float('inf'), 'is not a whole number of microseconds'),
+                        (-1, 'is outside 0 ..'), (2 ** 31 * 10 ** 6, 'is outside 0 ..')):
+        with pytest.raises(BagError) as err:
+            c.timestamp_us(bad, where)
+        assert str(err.value).startswith(where + ' ') and reason in str(err.value), bad
+
+
+def test_finite_array_names_non_numbers_shapes_and_non_finite_values():
+    where = "'x.json': message 3 field 'vel'"
+    assert c.finite_array([1, 2, 3], (3,), where).dtype == np.float64
+    with pytest.raises(BagError, match=r"^'x\.json': message 3 field 'vel' is not numeric: "
+                                       r"\['a', 'b', 'c'\]$"):
+        c.finite_array(['a', 'b', 'c'], (3,), where)
+    for bad in ([1, 2], [[1, 2, 3]], None, [1, float('nan'), 3], [float('-inf'), 0, 0],
+                {'x': 1}, [[1, 2], [3]]):
+        with pytest.raises(BagError, match=r"^'x\.json': message 3 field 'vel' "):
+            c.finite_array(bad, (3,), where)
+
+
+def test_camera_matrix_needs_finite_positive_focal_lengths():
+    k = [[100.0, 0, 50], [0, 90, 25], [0, 0, 1]]
+    assert np.array_equal(c.camera_matrix(k, 'K'), np.array(k))
+    for bad in ([[0, 0, 50], [0, 90, 25], [0, 0, 1]], [[100, 0, 50], [0, -1, 25], [0, 0, 1]],
+                np.zeros((3, 3))):
+        with pytest.raises(BagError, match=r'^K needs focal lengths fx, fy > 0'):
+            c.camera_matrix(bad, 'K')
+    with pytest.raises(BagError, match=r'^K must be finite'):
+        c.camera_matrix([[float('nan'), 0, 1], [0, 1, 1], [0, 0, 1]], 'K')
+
+
+def test_blob_path_stays_inside_the_root(tmp_path):
+    assert c.blob_path(tmp_path, 'samples/CAM_FRONT/a.jpg', 'f') == (
+        tmp_path / 'samples' / 'CAM_FRONT' / 'a.jpg')
+    for bad in ('/etc/passwd', '../outside.jpg', 'samples/../../x.jpg', '', None, 5,
+                ['a.jpg']):
+        with pytest.raises(BagError, match=r'^f is not a relative path inside '):
+            c.blob_path(tmp_path, bad, 'f')
+
+
+@pytest.mark.parametrize('case, content, message', [
+    ('empty', b'', 'not a JPEG (not an image format PIL knows)'),
+    ('garbage', b'garbage ' * 40, 'not a JPEG (not an image format PIL knows)'),
+    ('header cut', _jpeg_bytes()[:200], 'cannot read the JPEG header: Truncated File Read'),
+    ('half', _jpeg_bytes()[:len(_jpeg_bytes()) // 2],
+     'the JPEG does not decode: image file is truncated'),
+    ('no end marker', _jpeg_bytes()[:-2], 'the JPEG does not decode: image file is truncated'),
+    ('progressive, cut', _jpeg_bytes(progressive=True)[:-100],
+     'the JPEG does not decode: image file is truncated'),
+    ('broken scan', _jpeg_bytes()[:1500] + b'\xff' * 64 + _jpeg_bytes()[1564:],
+     'the JPEG does not decode: broken data stream'),
+    ('65000x65000 header', jpeg_claiming(65000, 65000), 'not a camera image: Image size '
+     '(4225000000 pixels) exceeds limit'),
+    ('10000x10000 header', jpeg_claiming(10000, 10000), 'not a camera image: Image size '
+     '(100000000 pixels) exceeds limit'),
+])
+def test_jpeg_size_decodes_the_image_not_only_its_header(tmp_path, case, content, message):
+    good = tmp_path / 'good.jpg'
+    good.write_bytes(_jpeg_bytes(64, 36))
+    assert c.jpeg_size(good) == (64, 36)
+    bad = tmp_path / 'bad.jpg'
+    bad.write_bytes(content)
+    with pytest.raises(BagError) as err:
+        c.jpeg_size(bad)
+    assert str(err.value).startswith(f'{str(bad)!r}: {message}'), str(err.value)
+
+
+def test_jpeg_size_names_missing_non_regular_and_non_jpeg_files(tmp_path):
+    with pytest.raises(BagError, match=r"missing\.jpg': missing image$"):
+        c.jpeg_size(tmp_path / 'missing.jpg')
+    with pytest.raises(BagError, match=r': not a regular file$'):
+        c.jpeg_size(tmp_path)
+    png = tmp_path / 'a.jpg'
+    Image.new('RGB', (8, 8)).save(png, 'PNG')
+    with pytest.raises(BagError, match=r"a\.jpg': not a JPEG \(found 'PNG'\)$"):
+        c.jpeg_size(png)

@@ -10,6 +10,7 @@ independently with scipy.
 
 import importlib
 import json
+import re
 import shutil
 
 from dvgt2_ros.bag import BagError
@@ -19,7 +20,9 @@ from dvgt2_ros.bag.nuscenes_tables import NuScenesTables, TABLE_NAMES
 from dvgt2_ros.bag.sample_scene import make_sample_scene
 from dvgt2_ros.bag.topics import COMMAND_LEFT, COMMAND_RIGHT, COMMAND_STRAIGHT, COMMAND_UNKNOWN
 from dvgt2_ros.bag.topics import NUSCENES_CAMERAS
+from dvgt2_ros.fleet.nuscenes_to_bag import main as nus_main
 import numpy as np
+from PIL import Image
 import pytest
 from rosbags.highlevel import AnyReader
 from scipy.spatial.transform import Rotation
@@ -360,7 +363,7 @@ def test_scene_without_can_data_uses_finite_differences(tmp_path, bag_tools, cap
     root = tmp_path / 'data'
     _small_scene(root, frames=5, can_bus=False)
     assert not (root / 'can_bus').exists()
-    rc = nus.main(['--dataroot', str(root), '--out', str(tmp_path / 'bags'), '--no-progress'])
+    rc = nus_main(['--dataroot', str(root), '--out', str(tmp_path / 'bags'), '--no-progress'])
     out = capsys.readouterr().out
     assert rc == 0
     assert 'ego motion (finite_difference) from finite differences' in out
@@ -411,7 +414,7 @@ def test_missing_jpeg_raises_and_leaves_no_bag(tmp_path, capsys):
         nus.convert_scene(NuScenesTables(root, VERSION), SCENE, out)
     assert 'filename' in str(err.value)
     assert not out.exists() or not any(out.iterdir())
-    rc = nus.main(['--dataroot', str(root), '--out', str(out), '--no-progress'])
+    rc = nus_main(['--dataroot', str(root), '--out', str(out), '--no-progress'])
     captured = capsys.readouterr()
     assert rc == 2
     assert captured.err.count('\n') == 1 and victim.name in captured.err
@@ -507,7 +510,7 @@ def test_missing_camera_field_and_unknown_scene_are_named(tmp_path):
 
 def test_cli_help_and_run(tmp_path, capsys):
     with pytest.raises(SystemExit) as exc:
-        nus.main(['--help'])
+        nus_main(['--help'])
     assert exc.value.code == 0
     text = capsys.readouterr().out
     for flag in ('--dataroot', '--version', '--out', '--scene', '--storage', '--compress',
@@ -515,7 +518,7 @@ def test_cli_help_and_run(tmp_path, capsys):
         assert flag in text
     root = tmp_path / 'data'
     _small_scene(root, frames=2)
-    rc = nus.main(['--dataroot', str(root), '--version', VERSION, '--out',
+    rc = nus_main(['--dataroot', str(root), '--version', VERSION, '--out',
                    str(tmp_path / 'bags'), '--scene', SCENE, '--storage', 'sqlite3',
                    '--no-progress'])
     out = capsys.readouterr().out
@@ -567,7 +570,7 @@ def test_several_scenes_one_bag_each(tmp_path, capsys, bag_tools):
             for rec in json.loads((tmp_path / part / VERSION / f'{name}.json').read_text()):
                 rows.setdefault(rec['token'], rec)
         (root / VERSION / f'{name}.json').write_text(json.dumps(list(rows.values())))
-    rc = nus.main(['--dataroot', str(root), '--out', str(tmp_path / 'bags'), '--no-progress'])
+    rc = nus_main(['--dataroot', str(root), '--out', str(tmp_path / 'bags'), '--no-progress'])
     out = capsys.readouterr().out
     assert rc == 0 and 'converted 2 scene(s)' in out
     assert 'scene-0103: ego motion (can_bus)' in out
@@ -577,6 +580,240 @@ def test_several_scenes_one_bag_each(tmp_path, capsys, bag_tools):
         topics = bag_tools.by_topic(bag_tools.read(tmp_path / 'bags' / scene))
         infos = [json.loads(m.data) for _, _, m in topics['/dataset/frame']]
         assert [i['scene_name'] for i in infos] == [scene] * frames
-    rc = nus.main(['--dataroot', str(root), '--out', str(tmp_path / 'only'), '--scene',
+    rc = nus_main(['--dataroot', str(root), '--out', str(tmp_path / 'only'), '--scene',
                    'scene-0916', '--no-progress'])
     assert rc == 0 and [p.name for p in (tmp_path / 'only').iterdir()] == ['scene-0916']
+
+
+# -- fault injection through the command line: exit 2, one line naming the input, no bag ----------
+
+NAN, INF = float('nan'), float('inf')
+TOKEN = r"'[0-9a-f]{32}'"
+
+
+@pytest.fixture(scope='module')
+def fault_base(tmp_path_factory):
+    """Generate a 3-key-frame scene with sweeps and CAN data for the fault cases to damage."""
+    root = tmp_path_factory.mktemp('faults') / 'data'
+    _small_scene(root, frames=3, sweeps=True)
+    return root
+
+
+def _edit(root, table, change):
+    path = root / VERSION / f'{table}.json'
+    rows = json.loads(path.read_text())
+    change(rows, root)
+    path.write_text(json.dumps(rows))
+
+
+def _sd_of(root, channel, key_frame=True):
+    """Return the first sample_data record of a channel (by timestamp)."""
+    tables = Tables(root)
+    return tables.camera_sds(channel, key_only=key_frame)[0] if channel != 'LIDAR_TOP' else [
+        sd for sd in tables.t['sample_data'] if tables.channel(sd) == channel][0]
+
+
+def _set(table, channel, via, **values):
+    """Return a damage updating the ``table`` record that a channel's sample_data names."""
+    def damage(root):
+        token = _sd_of(root, channel)[via]
+        _edit(root, table,
+              lambda rows, _: [r.update(values) for r in rows if r['token'] == token])
+    return damage
+
+
+def _set_sd(channel, **values):
+    return _set('sample_data', channel, 'token', **values)
+
+
+def _set_pose(**values):
+    return _set('ego_pose', 'CAM_FRONT', 'ego_pose_token', **values)
+
+
+def _set_calib(channel, **values):
+    return _set('calibrated_sensor', channel, 'calibrated_sensor_token', **values)
+
+
+def _set_can(index, **values):
+    def damage(root):
+        path = root / 'can_bus' / f'{SCENE}_pose.json'
+        rows = json.loads(path.read_text())
+        rows[index].update(values)
+        path.write_text(json.dumps(rows))          # json writes NaN / Infinity as nuScenes may
+    return damage
+
+
+def _jpeg(channel, rewrite, folder='samples'):
+    def damage(root):
+        path = sorted((root / folder / channel).glob('*.jpg'))[0]
+        rewrite(path)
+    return damage
+
+
+def _png(path):
+    Image.new('RGB', (48, 27)).save(path, 'PNG')
+
+
+def _resized(path):
+    Image.new('RGB', (40, 20)).save(path, 'JPEG')
+
+
+def _escape_filename(root):
+    token = _sd_of(root, 'CAM_FRONT')['token']
+    _edit(root, 'sample_data', lambda rows, r: [
+        row.update(filename=str(r / row['filename'])) for row in rows if row['token'] == token])
+
+
+FAULTS = {
+    # images (the JPEG must decode, not only its header)
+    'empty jpeg': (_jpeg('CAM_FRONT', lambda p: p.write_bytes(b'')), (),
+                   r"CAM_FRONT__\d+\.jpg': not a JPEG \(not an image format PIL knows\)$"),
+    'garbage jpeg': (_jpeg('CAM_BACK', lambda p: p.write_bytes(b'garbage' * 99)), (),
+                     r"CAM_BACK__\d+\.jpg': not a JPEG \(not an image format PIL knows\)$"),
+    'truncated jpeg': (_jpeg('CAM_FRONT_LEFT', lambda p: p.write_bytes(p.read_bytes()[:900])),
+                       (), r"CAM_FRONT_LEFT__\d+\.jpg': the JPEG does not decode: image file is "
+                           r'truncated'),
+    'jpeg without end marker': (_jpeg('CAM_FRONT', lambda p: p.write_bytes(p.read_bytes()[:-2])),
+                                (), r"\.jpg': the JPEG does not decode: image file is truncated"),
+    'truncated sweep jpeg': (_jpeg('CAM_BACK_RIGHT', lambda p: p.write_bytes(
+        p.read_bytes()[:700]), folder='sweeps'), ('--sweeps',),
+        r"sweeps/CAM_BACK_RIGHT/.*\.jpg': the JPEG does not decode"),
+    'png named jpg': (_jpeg('CAM_FRONT', _png), (), r"\.jpg': not a JPEG \(found 'PNG'\)$"),
+    'jpeg of another size': (_jpeg('CAM_FRONT', _resized), (),
+                             rf"\.jpg': the JPEG is 40x20 but sample_data {TOKEN} \(CAM_FRONT\) "
+                             r"fields 'width', 'height' say 48x27$"),
+    # NaN / inf in ego poses, calibration, CAN bus and boxes
+    'nan ego_pose translation': (_set_pose(translation=[NAN, 0.0, 0.0]), (),
+                                 rf"ego_pose\.json: ego_pose {TOKEN} field 'translation' must be "
+                                 r'finite with shape \(3,\), got \[nan, 0\.0, 0\.0\]$'),
+    'inf ego_pose rotation': (_set_pose(rotation=[INF, 0.0, 0.0, 0.0]), (),
+                              rf"ego_pose {TOKEN} field 'rotation' must be finite"),
+    'nan can vel': (_set_can(3, vel=[NAN, 0.0, 0.0]), (),
+                    r"can_bus/scene-0103_pose\.json': message 3 field 'vel' must be finite with "
+                    r'shape \(3,\), got \[nan, 0\.0, 0\.0\]$'),
+    'inf can accel': (_set_can(30, accel=[0.0, -INF, 9.8]), (),
+                      r"message 30 field 'accel' must be finite"),
+    'nan can rotation_rate': (_set_can(0, rotation_rate=[0.0, 0.0, NAN]), (),
+                              r"message 0 field 'rotation_rate' must be finite"),
+    'text can vel': (_set_can(5, vel=['a', 'b', 'c']), (),
+                     r"message 5 field 'vel' is not numeric: \['a', 'b', 'c'\]$"),
+    'nan calibration': (_set_calib('CAM_FRONT', translation=[NAN, 0.0, 1.5]), (),
+                        rf"calibrated_sensor {TOKEN} field 'translation' must be finite"),
+    'zero calibration quaternion': (_set_calib('LIDAR_TOP', rotation=[0, 0, 0, 0]), (),
+                                    rf"calibrated_sensor {TOKEN} field 'rotation': invalid "
+                                    r'quaternion'),
+    'nan intrinsics': (_set_calib('CAM_BACK', camera_intrinsic=[[NAN, 0, 24], [0, 30, 13],
+                                                                [0, 0, 1]]), (),
+                       rf"calibrated_sensor {TOKEN} field 'camera_intrinsic' \(CAM_BACK\) must "
+                       r'be finite'),
+    'zero focal length': (_set_calib('CAM_BACK', camera_intrinsic=[[0, 0, 24], [0, 30, 13],
+                                                                   [0, 0, 1]]), (),
+                          r"'camera_intrinsic' \(CAM_BACK\) needs focal lengths fx, fy > 0"),
+    'nan box size': (lambda root: _edit(root, 'sample_annotation', lambda rows, _: rows[0].update(
+        size=[NAN, 4.0, 1.5])), (), rf"sample_annotation {TOKEN} field 'size' \[w, l, h\] must "
+                                    r'be finite'),
+    'inf box centre': (lambda root: _edit(root, 'sample_annotation', lambda rows, _: rows[1]
+                                          .update(translation=[INF, 0, 0])), (),
+                       rf"sample_annotation {TOKEN} field 'translation' must be finite"),
+    # timestamps
+    'text sample timestamp': (lambda root: _edit(root, 'sample', lambda rows, _: rows[0].update(
+        timestamp='noon')), (), rf"sample\.json: sample {TOKEN} field 'timestamp' is not a "
+                                r"number of microseconds: 'noon'$"),
+    'null sample timestamp': (lambda root: _edit(root, 'sample', lambda rows, _: rows[1].update(
+        timestamp=None)), (), r"field 'timestamp' is not a number of microseconds: None$"),
+    'fractional sample timestamp': (lambda root: _edit(root, 'sample', lambda rows, _: rows[1]
+                                                       .update(timestamp=1.5)), (),
+                                    r"field 'timestamp' is not a whole number of microseconds"),
+    'text camera timestamp': (_set_sd('CAM_FRONT', timestamp='x'), (),
+                              rf"sample_data\.json: sample_data {TOKEN} field 'timestamp' is not "
+                              r"a number of microseconds: 'x'$"),
+    'text can utime': (_set_can(2, utime='soon'), (),
+                       r"message 2 field 'utime' is not a number of microseconds: 'soon'$"),
+    'samples out of order': (lambda root: _edit(root, 'sample', lambda rows, _: rows[1].update(
+        timestamp=rows[0]['timestamp'] - 1)), (),
+        rf"sample {TOKEN} field 'timestamp' \d+ is not after the previous sample {TOKEN}"),
+    # fields of the wrong type, paths, tables
+    'text is_key_frame': (_set_sd('CAM_FRONT', is_key_frame='no'), (),
+                          r"field 'is_key_frame' is not true or false: 'no'$"),
+    'text width': (_set_sd('CAM_FRONT', width='wide'), (),
+                   r"field 'width' is not a positive whole number of pixels: 'wide'$"),
+    'number filename': (_set_sd('CAM_FRONT', filename=5), (),
+                        r"field 'filename' is not a relative path inside '.*data': 5$"),
+    'absolute filename': (_escape_filename, (), r"field 'filename' is not a relative path"),
+    'escaping lidar filename': (_set_sd('LIDAR_TOP', filename='../../x.pcd.bin'), ('--lidar',),
+                                r"field 'filename' is not a relative path inside"),
+    'list token reference': (_set_sd('CAM_FRONT', ego_pose_token=['x']), (),
+                             r"field 'ego_pose_token' is not a token string: \['x'\]$"),
+    'number category name': (lambda root: _edit(root, 'category', lambda rows, _: [
+        r.update(name=7) for r in rows]), (), rf"category {TOKEN} field 'name' is not a string"),
+    'garbage table': (lambda root: (root / VERSION / 'sample.json').write_text('garbage'), (),
+                      r"sample\.json': cannot read table 'sample': Expecting value"),
+    'binary table': (lambda root: (root / VERSION / 'ego_pose.json').write_bytes(b'\xff\xfe'),
+                     (), r"ego_pose\.json': cannot read table 'ego_pose': 'utf-8' codec"),
+    'table not a list': (lambda root: (root / VERSION / 'sensor.json').write_text('{}'), (),
+                         r"sensor\.json': table 'sensor' is not a JSON list$"),
+    'deeply nested table': (lambda root: (root / VERSION / 'sample.json').write_text(
+        '[' * 100_000 + ']' * 100_000), (), r"sample\.json': cannot read table 'sample': maximum "
+                                            r'recursion depth exceeded'),
+    'list token': (lambda root: _edit(root, 'sensor', lambda rows, _: rows[0].update(
+        token=['a'])), (), r"sensor\.json': record 0 field 'token' is not a string"),
+    'repeated token': (lambda root: _edit(root, 'ego_pose', lambda rows, _: rows.append(
+        dict(rows[0], translation=[1, 2, 3]))), (), rf"ego_pose\.json': record \d+ repeats "
+                                                     rf'token {TOKEN}$'),
+    'scene name with a path': (lambda root: _edit(root, 'scene', lambda rows, _: rows[0].update(
+        name='../escaped')), (), r"field 'name' is not a plain folder name \(it names the bag "
+                                 r"folder\): '\.\./escaped'$"),
+    'garbage can file': (lambda root: (root / 'can_bus' / f'{SCENE}_pose.json').write_text('{{'),
+                         (), r"scene-0103_pose\.json': cannot read CAN pose messages"),
+    'can message not an object': (lambda root: (root / 'can_bus' / f'{SCENE}_pose.json')
+                                  .write_text('[1, 2]'), (),
+                                  r"scene-0103_pose\.json': message 0 has no field 'utime'$"),
+    'odd lidar file': (lambda root: [p.write_bytes(b'123') for p in sorted(
+        (root / 'samples' / 'LIDAR_TOP').glob('*'))[1:2]], ('--lidar',),
+        r"LIDAR_TOP__\d+\.pcd\.bin': size 3 is not a multiple of 5 float32"),
+}
+
+
+@pytest.mark.parametrize('case', list(FAULTS))
+def test_bad_input_fails_through_the_cli_naming_it(fault_base, tmp_path, capsys, case):
+    damage, extra, message = FAULTS[case]
+    root = tmp_path / 'data'
+    shutil.copytree(fault_base, root)
+    damage(root)
+    out = tmp_path / 'bags'
+    rc = nus_main(['--dataroot', str(root), '--out', str(out), '--no-progress', *extra])
+    captured = capsys.readouterr()
+    assert rc == 2, captured
+    assert captured.err.startswith('nuscenes_to_bag: error: ') and captured.err.count('\n') == 1
+    assert re.search(message, captured.err.rstrip('\n')), captured.err
+    # nothing half-written: no bag, no hidden staging folder, nothing beside --out either
+    assert not out.exists() or list(out.iterdir()) == []
+    assert sorted(p.name for p in tmp_path.iterdir() if p.name != 'bags') == ['data']
+
+
+def test_failed_overwrite_keeps_the_existing_bag(fault_base, tmp_path, capsys):
+    root = tmp_path / 'data'
+    shutil.copytree(fault_base, root)
+    out = tmp_path / 'bags'
+    assert nus_main(['--dataroot', str(root), '--out', str(out), '--no-progress']) == 0
+    before = {p.name: p.read_bytes() for p in (out / SCENE).iterdir()}
+    capsys.readouterr()
+    victim = sorted((root / 'samples' / 'CAM_BACK_LEFT').glob('*.jpg'))[1]
+    victim.write_bytes(victim.read_bytes()[:500])
+    rc = nus_main(['--dataroot', str(root), '--out', str(out), '--overwrite', '--no-progress'])
+    err = capsys.readouterr().err
+    assert rc == 2 and victim.name in err and err.count('\n') == 1
+    assert sorted(p.name for p in out.iterdir()) == [SCENE]
+    assert {p.name: p.read_bytes() for p in (out / SCENE).iterdir()} == before
+
+
+def test_scene_names_read_only_the_scene_table(tmp_path):
+    root = tmp_path / 'data'
+    _small_scene(root, frames=2)
+    (root / VERSION / 'sample_data.json').unlink()      # the other tables are never read
+    assert nus.scene_names(root, VERSION) == [SCENE]
+    assert nus.scene_names(root, VERSION, [SCENE]) == [SCENE]
+    with pytest.raises(BagError, match=r"no scene named 'scene-9999' \(known: scene-0103\)"):
+        nus.scene_names(root, VERSION, ['scene-9999'])
+    with pytest.raises(BagError, match='scene table not found'):
+        nus.scene_names(root, 'v1.0-trainval')

@@ -8,11 +8,18 @@ checked message by message against it, with expected values computed here with s
 """
 
 import json
+import os
 import pickle
+import re
+import resource
+import shutil
+import subprocess
+import sys
 
 from dvgt2_ros.bag import BagError
 from dvgt2_ros.bag import openscene as osc
 from dvgt2_ros.bag.topics import OPENSCENE_CAMERAS
+from dvgt2_ros.fleet.openscene_to_bag import main as osc_main
 import numpy as np
 from PIL import Image
 import pytest
@@ -247,7 +254,7 @@ def test_missing_camera_or_key_raises(tmp_path, capsys):
         osc.convert_log(tmp_path, SPLIT, LOG, tmp_path / 'bags')
     make_log(tmp_path, frames=4,
              mutate=lambda frames: frames[0]['cams']['CAM_B0'].pop('distortion'))
-    rc = osc.main(['--data-root', str(tmp_path), '--split', SPLIT, '--out',
+    rc = osc_main(['--data-root', str(tmp_path), '--split', SPLIT, '--out',
                    str(tmp_path / 'bags'), '--no-progress'])
     err = capsys.readouterr().err
     assert rc == 2 and "cams['CAM_B0'] has no key 'distortion'" in err
@@ -277,7 +284,7 @@ def test_gap_truncates_the_future(tmp_path, bag_tools):
 
 def test_cli_sqlite3_and_help(tmp_path, capsys, bag_tools):
     make_log(tmp_path, frames=3)
-    rc = osc.main(['--data-root', str(tmp_path), '--split', SPLIT, '--out',
+    rc = osc_main(['--data-root', str(tmp_path), '--split', SPLIT, '--out',
                    str(tmp_path / 'bags'), '--storage', 'sqlite3', '--compress', 'zstd',
                    '--no-progress'])
     assert rc == 0
@@ -286,9 +293,297 @@ def test_cli_sqlite3_and_help(tmp_path, capsys, bag_tools):
     assert meta['storage_identifier'] == 'sqlite3' and meta['compression_mode'] == 'message'
     assert len(bag_tools.read(tmp_path / 'bags' / LOG)) == 3 * (16 + 6) + 1
     with pytest.raises(SystemExit) as exc:
-        osc.main(['--help'])
+        osc_main(['--help'])
     assert exc.value.code == 0
     text = capsys.readouterr().out
     assert all(flag in text for flag in ('--data-root', '--split', '--log', '--storage'))
     with pytest.raises(BagError, match='split folder not found'):
         osc.convert(tmp_path, 'trainval', tmp_path / 'bags')
+
+
+# -- fault injection through the command line: exit 2, one line naming the input, no bag ----------
+
+NAN, INF = float('nan'), float('inf')
+PKL = f'navsim_logs/{SPLIT}/{LOG}.pkl'
+
+
+class _Reduce:
+    """Pickles as ``func(*args)`` (then ``state``), the way a crafted or damaged file would."""
+
+    def __init__(self, func, args, state=None):
+        self.func, self.args, self.state = func, args, state
+
+    def __reduce__(self):
+        if self.state is None:
+            return self.func, self.args
+        return self.func, self.args, self.state
+
+
+_NP_RECONSTRUCT = np.zeros(0).__reduce__()[0]
+_NP_SCALAR = np.float64(0).__reduce__()[0]
+_NP_FROMBUFFER = np.zeros(1).__reduce_ex__(5)[0]
+# a float64 dtype whose pickled state claims a field (numpy would take it)
+_FIELDS_DTYPE = _Reduce(np.dtype, ('f8', False, True),
+                        (3, '<', None, ('a',), {'a': (np.dtype('f8'), 0)}, -1, -1, 0))
+
+
+def _cli_error(root, capsys):
+    """Run openscene_to_bag on ``root``; check exit 2, one error line and no output at all."""
+    out = root / 'bags'
+    rc = osc_main(['--data-root', str(root), '--split', SPLIT, '--out', str(out),
+                   '--no-progress'])
+    captured = capsys.readouterr()
+    assert rc == 2, captured
+    assert captured.err.startswith('openscene_to_bag: error: ') and captured.err.count('\n') == 1
+    assert not out.exists() or list(out.iterdir()) == []   # no bag, no hidden staging folder
+    return captured.err.rstrip('\n')
+
+
+def _cli_process(root, timeout=60):
+    """Run openscene_to_bag in a process of its own (memory capped at 4 GiB, ``timeout`` s).
+
+    For inputs that could crash, exhaust or hang the process that runs the tests.
+    """
+    def cap():
+        resource.setrlimit(resource.RLIMIT_AS, (4 << 30, 4 << 30))
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path), OPENBLAS_NUM_THREADS='1')
+    return subprocess.run([sys.executable, '-m', 'dvgt2_ros.fleet.openscene_to_bag',
+                           '--data-root', str(root), '--split', SPLIT, '--out',
+                           str(root / 'bags'), '--no-progress'], capture_output=True,
+                          text=True, timeout=timeout, env=env, preexec_fn=cap)
+
+
+def _write_pkl(root, data):
+    (root / PKL).write_bytes(data if isinstance(data, bytes) else pickle.dumps(data, protocol=4))
+
+
+@pytest.mark.parametrize('case, payload, message', [
+    ('os.system by name', lambda marker: f"cos\nsystem\n(S'touch {marker}'\ntR.".encode(),
+     r'refused global os\.system: a NAVSIM log holds only builtin values and plain numpy '
+     r'arrays, so this file is damaged or crafted$'),
+    ('os.system by reduce', lambda marker: _Reduce(os.system, (f'touch {marker}',)),
+     r'refused global posix\.system'),
+    ('eval, protocol 2', lambda marker: pickle.dumps(
+        _Reduce(eval, (f"__import__('os').system('touch {marker}')",)), protocol=2),
+     r'refused global __builtin__\.eval'),
+    ('numpy.load', lambda marker: _Reduce(np.load, (str(marker),)), r'refused global numpy\.load'),
+    ('masked array', lambda marker: [np.ma.masked_array([1.0], mask=[True])],
+     r'refused global numpy\.ma\.core\._mareconstruct'),
+    ('structured dtype', lambda marker: [np.zeros(2, dtype=[('a', 'f8')])],
+     r"refused numpy dtype 'V8'"),
+    ('array started non-empty', lambda marker: _Reduce(_NP_RECONSTRUCT, (np.ndarray, (10 ** 9,),
+                                                                         b'b')),
+     r'refused a numpy array that is not a plain, empty ndarray'),
+    ('array data too short', lambda marker: _Reduce(_NP_RECONSTRUCT, (np.ndarray, (0,), b'b'), (
+        1, (1000, 1000), np.dtype('f8'), False, b'\x00' * 8)),
+     r'refused a numpy array of shape \(1000, 1000\) whose data does not fit it'),
+    ('protocol-5 array data too short', lambda marker: _Reduce(_NP_FROMBUFFER, (
+        b'\x00' * 8, np.dtype('f8'), (50, 50), 'C')),
+     r'refused a numpy array of shape \(50, 50\)'),
+    ('scalar of the wrong size', lambda marker: _Reduce(_NP_SCALAR, (np.dtype('f8'), b'\x00')),
+     r'refused a numpy float64 scalar'),
+    ('dtype state with fields', lambda marker: [_Reduce(
+        _NP_RECONSTRUCT, (np.ndarray, (0,), b'b'), (1, (1,), _FIELDS_DTYPE, False, b'\x00' * 8))],
+     r"refused the state of numpy dtype 'f8'"),
+])
+def test_crafted_pickle_is_refused_and_runs_nothing(tmp_path, capsys, case, payload, message):
+    make_log(tmp_path, frames=2)
+    marker = tmp_path / 'code_ran'
+    _write_pkl(tmp_path, payload(marker))
+    err = _cli_error(tmp_path, capsys)
+    assert not marker.exists(), 'the pickle ran a command'
+    assert re.search(rf"^openscene_to_bag: error: '.*{re.escape(PKL)}': cannot unpickle the log: "
+                     rf'UnpicklingError: {message}', err), err
+
+
+@pytest.mark.parametrize('case, data, message', [
+    # numpy's own __setstate__ crashes the process on this state (an object array with a
+    # short list), and pickle's memo / length fields could claim far more memory than exists:
+    # run in a process of its own so that a regression cannot take the test session with it
+    ('object array, short list', pickle.dumps(_Reduce(_NP_RECONSTRUCT, (np.ndarray, (0,), b'b'), (
+        1, (10 ** 6,), np.dtype(object), False, [None])), protocol=4),
+     r'refused a numpy array of shape \(1000000,\) whose data does not fit it'),
+    ('memo index 2**31', b'\x80\x04]r' + (2 ** 31).to_bytes(4, 'little') + b'.',
+     r'refused memo index 2147483648 at byte 3 \(only 0 objects stored before it\)'),
+    ('bytearray of 1 TiB', b'\x80\x05\x96' + (1 << 40).to_bytes(8, 'little') + b'xy.',
+     r'ValueError: expected 1099511627776 bytes in a bytearray8, but only 3 remain'),
+])
+def test_pickle_that_could_crash_or_exhaust_memory_is_refused(tmp_path, case, data, message):
+    make_log(tmp_path, frames=2)
+    _write_pkl(tmp_path, data)
+    proc = _cli_process(tmp_path)
+    assert proc.returncode == 2, proc.stderr[-2000:]
+    assert proc.stderr.count('\n') == 1 and re.search(message, proc.stderr), proc.stderr
+    assert not (tmp_path / 'bags').exists()
+
+
+def test_image_that_is_a_fifo_is_refused_without_hanging(tmp_path):
+    frames = make_log(tmp_path, frames=2)
+    fifo = tmp_path / 'sensor_blobs' / SPLIT / frames[1]['cams']['CAM_R0']['data_path']
+    fifo.unlink()
+    os.mkfifo(fifo)
+    proc = _cli_process(tmp_path, timeout=60)       # a blocking open would end in a timeout
+    assert proc.returncode == 2 and proc.stderr.count('\n') == 1, proc.stderr[-2000:]
+    assert proc.stderr.endswith(f'{str(fifo)!r}: not a regular file\n')
+
+
+def _pkl_bytes(tmp_path):
+    return (tmp_path / PKL).read_bytes()
+
+
+@pytest.mark.parametrize('case, damage, message', [
+    ('garbage', lambda pkl: b'\xd1garbage' * 30,
+     r"cannot unpickle the log: ValueError: at position 0, opcode b'\\xd1' unknown$"),
+    ('empty', lambda pkl: b'',
+     r'cannot unpickle the log: ValueError: pickle exhausted before seeing STOP$'),
+    ('truncated', lambda pkl: pkl[:len(pkl) // 2], r'cannot unpickle the log: '),
+    ('frame length overflow', lambda pkl: b'\x80\x04\x95' + b'\xff' * 8 + pkl[11:],
+     r'cannot unpickle the log: '),
+    ('a dict', lambda pkl: pickle.dumps({'token': 'a'}),
+     r"': expected a non-empty list of frame dicts$"),
+    ('an empty list', lambda pkl: pickle.dumps([]),
+     r"': expected a non-empty list of frame dicts$"),
+    ('a list of numbers', lambda pkl: pickle.dumps([1, 2]), r"': frame 0 is a int, not a dict$"),
+])
+def test_damaged_pickle_is_named(tmp_path, capsys, case, damage, message):
+    make_log(tmp_path, frames=2)
+    _write_pkl(tmp_path, damage(_pkl_bytes(tmp_path)))
+    err = _cli_error(tmp_path, capsys)
+    assert re.search(rf"^openscene_to_bag: error: '.*{re.escape(PKL)}'", err), err
+    assert re.search(message, err), err
+
+
+def test_deeply_nested_value_is_quoted_in_one_line(tmp_path, capsys):
+    # A pickle can nest a list 100 000 deep without any recursion (repr() of it cannot): it is
+    # built from opcodes here, as the pickler itself would recurse.
+    make_log(tmp_path, frames=2, mutate=lambda f: f[1].update(token='DEEP_TOKEN_MARK'))
+    data = pickle.dumps(pickle.loads(_pkl_bytes(tmp_path)), protocol=2)
+    text = b'X' + len(b'DEEP_TOKEN_MARK').to_bytes(4, 'little') + b'DEEP_TOKEN_MARK'
+    assert data.count(text) == 1
+    _write_pkl(tmp_path, data.replace(text, b']' * 100_001 + b'a' * 100_000))
+    err = _cli_error(tmp_path, capsys)
+    assert err.endswith("': frame 1 (token [[[[[...]]]]]) key 'token' is not a string: "
+                        '[[[[[...]]]]]'), err
+
+
+def _cam(frames, i, cam, **values):
+    frames[i]['cams'][cam].update(values)
+
+
+def _jpeg_of(root, frames, i, cam):
+    return root / 'sensor_blobs' / SPLIT / frames[i]['cams'][cam]['data_path']
+
+
+def _claims(width, height):
+    def rewrite(path):
+        data = bytearray(path.read_bytes())
+        sof = data.find(b'\xff\xc0')
+        data[sof + 5:sof + 9] = height.to_bytes(2, 'big') + width.to_bytes(2, 'big')
+        path.write_bytes(bytes(data))
+    return rewrite
+
+
+@pytest.mark.parametrize('case, rewrite, message', [
+    ('truncated', lambda p: p.write_bytes(p.read_bytes()[:len(p.read_bytes()) // 2]),
+     r'the JPEG does not decode: image file is truncated'),
+    ('no end marker', lambda p: p.write_bytes(p.read_bytes()[:-2]),
+     r'the JPEG does not decode: image file is truncated'),
+    ('empty', lambda p: p.write_bytes(b''), r'not a JPEG \(not an image format PIL knows\)$'),
+    ('garbage', lambda p: p.write_bytes(b'\x00garbage' * 50),
+     r'not a JPEG \(not an image format PIL knows\)$'),
+    ('png', lambda p: Image.new('RGB', (8, 8)).save(p, 'PNG'), r"not a JPEG \(found 'PNG'\)$"),
+    ('65000x65000 header', _claims(65000, 65000),
+     r'not a camera image: Image size \(4225000000 pixels\) exceeds limit'),
+])
+def test_bad_jpeg_is_refused_before_a_bag_is_opened(tmp_path, capsys, case, rewrite, message):
+    frames = make_log(tmp_path, frames=3)
+    victim = _jpeg_of(tmp_path, frames, 2, 'CAM_L1')
+    rewrite(victim)
+    err = _cli_error(tmp_path, capsys)
+    assert re.search(rf'{re.escape(repr(str(victim)))}: {message}', err), err
+
+
+@pytest.mark.parametrize('case, mutate, message', [
+    # timestamps
+    ('text timestamp', lambda f: f[1].update(timestamp='later'),
+     r"frame 1 \(token '0{15}1'\) key 'timestamp' is not a number of microseconds: 'later'$"),
+    ('null timestamp', lambda f: f[1].update(timestamp=None),
+     r"key 'timestamp' is not a number of microseconds: None$"),
+    ('nan timestamp', lambda f: f[0].update(timestamp=NAN),
+     r"frame 0 .* key 'timestamp' is not a whole number of microseconds: nan$"),
+    ('fractional timestamp', lambda f: f[0].update(timestamp=1.5),
+     r"key 'timestamp' is not a whole number of microseconds: 1\.5$"),
+    ('negative timestamp', lambda f: f[0].update(timestamp=-1), r"key 'timestamp' -1 is outside"),
+    ('timestamp after 2038', lambda f: f[1].update(timestamp=2 ** 31 * 10 ** 6),
+     r"key 'timestamp' 2147483648000000 is outside 0 \.\. 2147483647999999 us"),
+    # NaN / inf / zero quaternions / bad intrinsics
+    ('nan ego2global_translation', lambda f: f[1].update(ego2global_translation=[NAN, 0, 0]),
+     r"frame 1 .* key 'ego2global_translation' must be finite with shape \(3,\), got "
+     r'\[nan, 0\.0, 0\.0\]$'),
+    ('inf ego2global_rotation', lambda f: f[0].update(ego2global_rotation=[INF, 0, 0, 0]),
+     r"key 'ego2global_rotation' must be finite"),
+    ('zero lidar2ego_rotation', lambda f: f[0].update(lidar2ego_rotation=np.zeros(4)),
+     r"key 'lidar2ego_rotation': invalid quaternion"),
+    ('inf lidar2ego_translation', lambda f: f[1].update(lidar2ego_translation=[0, INF, 0]),
+     r"key 'lidar2ego_translation' must be finite"),
+    ('nan ego_dynamic_state', lambda f: f[1].update(ego_dynamic_state=[1.0, NAN, 0.0, 0.0]),
+     r"key 'ego_dynamic_state' must be finite"),
+    ('inf driving_command', lambda f: f[0].update(driving_command=[0, INF, 0, 0]),
+     r"key 'driving_command' must be finite"),
+    ('nan distortion', lambda f: _cam(f, 0, 'CAM_B0', distortion=[NAN, 0, 0, 0, 0]),
+     r"key cams\['CAM_B0'\]\['distortion'\] must be finite"),
+    ('nan sensor2lidar_translation', lambda f: _cam(f, 1, 'CAM_L2',
+                                                    sensor2lidar_translation=[0, 0, NAN]),
+     r"key cams\['CAM_L2'\]\['sensor2lidar_translation'\] must be finite"),
+    ('huge sensor2lidar_rotation', lambda f: _cam(f, 0, 'CAM_R1',
+                                                  sensor2lidar_rotation=np.full((3, 3), 1e200)),
+     r"cams\['CAM_R1'\]\['sensor2lidar_rotation'\]: not a proper rotation matrix"),
+    ('zero intrinsics', lambda f: _cam(f, 1, 'CAM_F0', cam_intrinsic=np.zeros((3, 3))),
+     r"key cams\['CAM_F0'\]\['cam_intrinsic'\] needs focal lengths fx, fy > 0"),
+    # fields of the wrong type
+    ('camera entry is None', lambda f: f[0]['cams'].update(CAM_F0=None),
+     r"frame 0 .* cams\['CAM_F0'\] is not a dict: None$"),
+    ('camera entry is text', lambda f: f[0]['cams'].update(CAM_F0=' '.join(osc.CAMERA_KEYS)),
+     r"cams\['CAM_F0'\] is not a dict: 'data_path "),
+    ('null data_path', lambda f: _cam(f, 0, 'CAM_L0', data_path=None),
+     r"key cams\['CAM_L0'\]\['data_path'\] is not a relative path inside '.*sensor_blobs/mini': "
+     r'None$'),
+    ('absolute data_path', lambda f: _cam(f, 0, 'CAM_L0', data_path='/etc/hostname'),
+     r"key cams\['CAM_L0'\]\['data_path'\] is not a relative path inside .*: '/etc/hostname'$"),
+    ('escaping data_path', lambda f: _cam(f, 1, 'CAM_R2', data_path='../../../x.jpg'),
+     r"\['data_path'\] is not a relative path inside .*: '\.\./\.\./\.\./x\.jpg'$"),
+    ('bytes token', lambda f: f[0].update(token=b'\x00\x01'),
+     r"frame 0 \(token b'\\x00\\x01'\) key 'token' is not a string: b'\\x00\\x01'$"),
+    ('set scene_token', lambda f: f[1].update(scene_token={1, 2}),
+     r"key 'scene_token' is not a string: \{1, 2\}$"),
+    ('number log_token', lambda f: f[1].update(log_token=5),
+     r"key 'log_token' is not a string: 5$"),
+    ('text frame_idx', lambda f: f[0].update(frame_idx='3'),
+     r"key 'frame_idx' is not an integer: '3'$"),
+    ('text ego2global_translation', lambda f: f[0].update(ego2global_translation='1 2 3'),
+     r"key 'ego2global_translation' is not numeric: '1 2 3'$"),
+])
+def test_bad_frame_value_is_named_through_the_cli(tmp_path, capsys, case, mutate, message):
+    make_log(tmp_path, frames=3, mutate=mutate)
+    err = _cli_error(tmp_path, capsys)
+    assert re.search(rf"^openscene_to_bag: error: '.*{re.escape(PKL)}': frame \d+ \(token ", err)
+    assert re.search(message, err), err
+
+
+@pytest.mark.parametrize('protocol', [0, 1, 2, 3, 5])
+def test_every_pickle_protocol_gives_the_same_bag(converted, tmp_path, protocol):
+    # The restricted unpickler admits what numpy and pickle write under every protocol (2 is
+    # OpenMMLab's default for info pkls; numpy 1 names its internals numpy.core).
+    root, frames, report = converted
+    shutil.copytree(root / 'sensor_blobs', tmp_path / 'sensor_blobs')
+    data = pickle.dumps(frames, protocol=protocol)
+    if protocol <= 2:
+        data = data.replace(b'numpy._core.', b'numpy.core.')      # as numpy 1 writes them
+        assert b'numpy.core.multiarray' in data
+    (tmp_path / PKL).parent.mkdir(parents=True)
+    (tmp_path / PKL).write_bytes(data)
+    again = osc.convert_log(tmp_path, SPLIT, LOG, tmp_path / 'bags')
+    ours = sorted(p.name for p in again.path.iterdir())
+    assert ours == sorted(p.name for p in report.path.iterdir())
+    for name in ours:
+        assert (again.path / name).read_bytes() == (report.path / name).read_bytes(), name

@@ -22,7 +22,8 @@ from dvgt2_ros.bag import openscene
 from dvgt2_ros.bag.builders import make_string
 from dvgt2_ros.bag.topics import NUSCENES_CAMERAS, nuscenes_image_topic, OPENSCENE_CAMERAS
 from dvgt2_ros.bag.writer import BagWriter
-from dvgt2_ros.evaluation.evaluate import main
+from dvgt2_ros.evaluation.errors import EvaluationError
+from dvgt2_ros.evaluation.evaluate import main, score_job, ScoreJob
 from dvgt2_ros.evaluation.metrics.depth import project_points_to_depth
 from dvgt2_ros.evaluation.metrics.navsim import read_navsim_trajectories
 import numpy as np
@@ -505,3 +506,18 @@ def test_a_garbage_metadata_error_is_one_short_line(scene_bag, tmp_path, capsys)
                  '--no-progress']) == 2
     err = capsys.readouterr().err
     assert err.count('\n') == 1 and len(err) < 500 and str(bag) in err, err
+
+
+def test_a_score_job_scores_as_the_command_does(scene_bag, truth, tmp_path):
+    # the unit a parallel scorer (evaluate --results on Ray) runs in a worker
+    results = oracle(truth, lateral=1.0, with_points=False)
+    npz = tmp_path / 'job.npz'
+    np.savez(npz, **results)
+    scene = score_job(ScoreJob('scene-0103', scene_bag, npz, tuple(CAMERA_TOPICS)))
+    code, row, _ = evaluate_npz(scene_bag, results, tmp_path)
+    assert code == 0
+    assert scene.row['l2_avg_3s'] == pytest.approx(1.0, abs=1e-9) == row['l2_avg_3s']
+    assert scene.row['n_pose_pairs'] == row['n_pose_pairs'] == KEY_FRAMES * (KEY_FRAMES - 1) / 2
+    np.savez(npz, stamp_ns=truth.stamps)
+    with pytest.raises(EvaluationError, match="lacks \\['camera_stamps_ns'"):
+        score_job(ScoreJob('scene-0103', scene_bag, npz, tuple(CAMERA_TOPICS)))

@@ -1,0 +1,97 @@
+# Copyright 2026 The dvgt2_ros Authors
+# SPDX-License-Identifier: Apache-2.0
+"""openscene_to_bag: convert OpenScene / NAVSIM logs into rosbag2 bags, one folder per log.
+
+    openscene_to_bag --data-root DIR --split NAME --out DIR [--log NAME ...]
+                     [--storage mcap|sqlite3] [--compress zstd] [--overwrite]
+                     [--workers N | --address ADDR] [--retries R]
+
+Without ``--workers`` / ``--address`` the logs are converted here, one after the other, and the
+first bad log stops the run (exit 2). With them the logs are Ray tasks
+(:mod:`dvgt2_ros.fleet.convert`): ``OUT/manifest.json`` records every bag, a rerun skips the
+complete ones, a bad log is reported while the others finish (exit 1 names it). The bags are
+byte for byte the same either way; the conversion itself is :mod:`dvgt2_ros.bag.openscene`.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+import sys
+from typing import Optional
+
+from dvgt2_ros.bag import openscene
+from dvgt2_ros.bag.writer import add_output_arguments
+from dvgt2_ros.cli import EXIT_FAILURE, run_main
+from dvgt2_ros.fleet.convert import convert_fleet, openscene_conversion
+from dvgt2_ros.fleet.engine import add_engine_arguments, options_from_args
+
+PROG = 'openscene_to_bag'
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Return the argument parser of ``openscene_to_bag``."""
+    parser = argparse.ArgumentParser(
+        prog=PROG,
+        description='Convert OpenScene / NAVSIM logs (navsim_logs/<split>/<log>.pkl + '
+                    'sensor_blobs/<split>/) into rosbag2 bags, one folder per log named after '
+                    'it: 8 distorted camera JPEGs with CameraInfo (plumb_bob), /tf_static '
+                    '(lidar2ego, sensor2lidar), /tf, ego odometry/acceleration, the NAVSIM '
+                    'driving command, the 4 s ego future and frame tokens. With --workers or '
+                    '--address the logs are converted as Ray tasks, with a manifest and resume.',
+        epilog='Example: openscene_to_bag --data-root $OPENSCENE_DATA_ROOT --split mini '
+               '--out bags --log 2021.05.12.22.00.38_veh-35_01008_01518')
+    parser.add_argument('--data-root', required=True, type=Path,
+                        help='folder holding navsim_logs/ and sensor_blobs/')
+    parser.add_argument('--split', required=True, help='split name, e.g. mini, trainval, test')
+    parser.add_argument('--out', required=True, type=Path,
+                        help='folder that receives one bag folder per log')
+    parser.add_argument('--log', nargs='+', metavar='NAME',
+                        help='log names (pkl stems) to convert (default: every log of the split)')
+    add_output_arguments(parser)
+    add_engine_arguments(parser, 'logs')
+    parser.add_argument('--retries', type=int, default=2,
+                        help='with --workers / --address: further attempts of a log whose '
+                             'worker died (default: %(default)s)')
+    return parser
+
+
+def describe(rep: openscene.LogReport) -> list[str]:
+    """Return the line printed for one converted log."""
+    return [f'{rep.log_name}: {rep.frames} frames, {rep.images} images, '
+            f'{sum(rep.messages.values())} messages -> {rep.path}']
+
+
+def main(argv: Optional[list] = None) -> int:
+    """Command-line entry point of ``openscene_to_bag``; returns the exit code."""
+    args = build_parser().parse_args(argv)
+
+    def report(rep: openscene.LogReport) -> None:
+        print('\n'.join(describe(rep)))
+        sys.stdout.flush()
+
+    def body() -> int:
+        engine_options = options_from_args(args)
+        if args.workers is None and args.address is None:
+            reports = openscene.convert(args.data_root, args.split, args.out, logs=args.log,
+                                        storage=args.storage, compress=args.compress,
+                                        overwrite=args.overwrite,
+                                        progress=not args.no_progress, on_log=report)
+            print(f'converted {len(reports)} log(s) into {args.out}')
+            return 0
+        conversion = openscene_conversion(args.data_root, args.split, args.out, logs=args.log,
+                                          storage=args.storage, compress=args.compress,
+                                          overwrite=args.overwrite, describe=describe)
+        summary = convert_fleet(conversion, args.out, retries=args.retries,
+                                engine_options=engine_options, progress=not args.no_progress)
+        if summary['failed_bags']:
+            print(f'{PROG}: {len(summary["failed_bags"])} log(s) failed: '
+                  f'{", ".join(map(repr, summary["failed_bags"]))}', file=sys.stderr)
+            return EXIT_FAILURE
+        return 0
+
+    return run_main(PROG, body)
+
+
+if __name__ == '__main__':
+    sys.exit(main())
