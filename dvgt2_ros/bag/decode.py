@@ -11,7 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from dvgt2_ros.bag.errors import BagError
-from dvgt2_ros.geometry import NS_PER_S, transform_matrix
+from dvgt2_ros.geometry import invert_transform, NS_PER_S, transform_matrix
 from dvgt2_ros.runtime.images import CompressedImage, RawImage
 import numpy as np
 
@@ -94,6 +94,37 @@ def image_payload(msg, msgtype: str) -> RawImage | CompressedImage:
         return CompressedImage(msg.format, msg.data)
     return RawImage(msg.encoding, int(msg.height), int(msg.width), int(msg.step), msg.data,
                     bool(msg.is_bigendian))
+
+
+def static_transform(static: dict[str, tuple[str, np.ndarray]], target: str, source: str,
+                     where: str) -> np.ndarray:
+    """Return T_target_source [4, 4] through a /tf_static tree.
+
+    Args:
+        static: child frame -> (parent frame, T_parent_child [4, 4]), as read from /tf_static.
+        target: the frame the result maps into.
+        source: the frame the result maps from.
+        where: the bag, for the messages.
+
+    Raises:
+        BagError: the frames are not connected, or the tree has a cycle.
+    """
+    def to_root(frame: str) -> tuple[str, np.ndarray]:
+        transform = np.eye(4)
+        for _ in range(len(static) + 1):
+            if frame not in static:
+                return frame, transform
+            parent, parent_child = static[frame]
+            transform = parent_child @ transform
+            frame = parent
+        raise BagError(f'{where}: /tf_static has a cycle through {frame!r}')
+
+    root_source, from_source = to_root(frame_name(source))
+    root_target, from_target = to_root(frame_name(target))
+    if root_source != root_target:
+        raise BagError(f'{where}: /tf_static connects no {target!r} to {source!r} (known frames: '
+                       f'{sorted(static)!r})')
+    return invert_transform(from_target) @ from_source
 
 
 def nearest(stamps: np.ndarray, stamp_ns: int, tolerance_s: float | None = None) -> int | None:

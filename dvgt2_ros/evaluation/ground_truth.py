@@ -19,12 +19,12 @@ from typing import Optional
 
 from dvgt2_ros.bag import topics as bag_topics
 from dvgt2_ros.bag.decode import (camera_model, CameraModel, cloud_xyz, frame_name, nearest,
-                                  pose_to_matrix, transform_to_matrix)
+                                  pose_to_matrix, static_transform, transform_to_matrix)
 from dvgt2_ros.bag.errors import BagError
 from dvgt2_ros.bag.reader import deserialize, open_bag, read_messages
 from dvgt2_ros.bag.typestore import typestore
 from dvgt2_ros.evaluation.errors import EvaluationError
-from dvgt2_ros.geometry import invert_transform, matrix_yaw, ns_to_s, stamp_to_ns
+from dvgt2_ros.geometry import matrix_yaw, ns_to_s, stamp_to_ns
 from dvgt2_ros.geometry import transform_points
 from dvgt2_ros.model.preprocess import TARGET_SIZE, target_size
 import numpy as np
@@ -172,23 +172,10 @@ class GroundTruth:
         Raises:
             EvaluationError: the two frames are not connected in ``/tf_static``.
         """
-        def to_root(frame):
-            transform = np.eye(4)
-            for _ in range(len(self.static) + 1):
-                if frame not in self.static:
-                    return frame, transform
-                parent, parent_child = self.static[frame]
-                transform = parent_child @ transform
-                frame = parent
-            raise EvaluationError(f'{str(self.bag)!r}: /tf_static has a cycle through '
-                                  f'{frame!r}')
-
-        root_s, root_source = to_root(frame_name(source))
-        root_t, root_target = to_root(frame_name(target))
-        if root_s != root_t:
-            raise EvaluationError(f'{str(self.bag)!r}: /tf_static connects no {target!r} to '
-                                  f'{source!r} (known frames: {sorted(self.static)!r})')
-        return invert_transform(root_target) @ root_source
+        try:
+            return static_transform(self.static, target, source, repr(str(self.bag)))
+        except BagError as exc:
+            raise EvaluationError(str(exc)) from None
 
 
 def read_ground_truth(bag: Path, camera_topics) -> GroundTruth:

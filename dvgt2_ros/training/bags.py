@@ -27,10 +27,11 @@ from pathlib import Path
 
 from dvgt2_ros.bag import topics as bag_topics
 from dvgt2_ros.bag.decode import (camera_model, CameraModel, cloud_xyz, frame_name,
-                                  image_payload, nearest, transform_to_matrix)
+                                  image_payload, nearest, static_transform,
+                                  transform_to_matrix)
 from dvgt2_ros.bag.errors import BagError
 from dvgt2_ros.bag.reader import deserialize, open_bag, read_messages
-from dvgt2_ros.geometry import interpolate_transform, invert_transform, NS_PER_S, stamp_to_ns
+from dvgt2_ros.geometry import interpolate_transform, NS_PER_S, stamp_to_ns
 from dvgt2_ros.runtime.sync import ApproximateTimeSync, RateSampler
 from dvgt2_ros.training.errors import TrainingError
 import numpy as np
@@ -209,27 +210,15 @@ class BagIndex:
                                      (stamp_ns - t0) / (t1 - t0))
 
     def static_transform(self, target: str, source: str) -> np.ndarray:
-        """T_{target <- source} through the /tf_static tree.
+        """Return T_{target <- source} through the /tf_static tree.
 
         Raises:
             TrainingError: the frames are not connected in /tf_static.
         """
-        def to_root(frame):
-            transform = np.eye(4)
-            for _ in range(len(self.static) + 1):
-                if frame not in self.static:
-                    return frame, transform
-                parent, parent_child = self.static[frame]
-                transform = parent_child @ transform
-                frame = parent
-            raise TrainingError(f'{str(self.path)!r}: /tf_static has a cycle through {frame!r}')
-
-        root_s, from_source = to_root(source)
-        root_t, from_target = to_root(target)
-        if root_s != root_t:
-            raise TrainingError(f'{str(self.path)!r}: /tf_static connects no {target!r} to '
-                                f'{source!r} (frames: {sorted(self.static)!r})')
-        return invert_transform(from_target) @ from_source
+        try:
+            return static_transform(self.static, target, source, repr(str(self.path)))
+        except BagError as exc:
+            raise TrainingError(str(exc)) from None
 
     def camera(self, topic: str, stamp_ns: int) -> CameraModel:
         """Return the CameraInfo of `topic` nearest to a stamp.

@@ -5,7 +5,7 @@
 from dvgt2_ros.bag import BagError
 from dvgt2_ros.bag.builders import make_camera_info, make_point_cloud, make_pose, make_transform
 from dvgt2_ros.bag.decode import (camera_model, cloud_xyz, frame_name, nearest, pose_to_matrix,
-                                  transform_to_matrix)
+                                  static_transform, transform_to_matrix)
 from dvgt2_ros.bag.topics import camera_info_topic_of
 from dvgt2_ros.geometry import transform_matrix, yaw_to_quat
 import numpy as np
@@ -52,3 +52,16 @@ def test_nearest_stamp_with_and_without_a_tolerance():
 def test_camera_info_topic_is_beside_the_image_topic():
     assert camera_info_topic_of('/cam_front/image_rect/compressed') == '/cam_front/camera_info'
     assert camera_info_topic_of('/cam/image_raw') == '/cam/camera_info'
+
+
+def test_static_transform_walks_the_tf_static_tree():
+    base_cam = transform_matrix((1.0, 0.0, 1.5), yaw_to_quat(0.5))
+    base_lidar = transform_matrix((0.0, 0.0, 2.0), yaw_to_quat(-1.0))
+    static = {'cam': ('base_link', base_cam), 'lidar': ('base_link', base_lidar)}
+    cam_lidar = static_transform(static, 'cam', '/lidar', 'bag')
+    assert np.allclose(cam_lidar, np.linalg.inv(base_cam) @ base_lidar)
+    assert np.allclose(static_transform(static, 'base_link', 'cam', 'bag'), base_cam)
+    with pytest.raises(BagError, match=r"bag: /tf_static connects no 'cam' to 'gps'"):
+        static_transform(static, 'cam', 'gps', 'bag')
+    with pytest.raises(BagError, match='cycle'):
+        static_transform({'a': ('b', np.eye(4)), 'b': ('a', np.eye(4))}, 'a', 'c', 'bag')
