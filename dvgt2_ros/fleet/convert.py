@@ -15,17 +15,21 @@ the others; a bad scene is reported with its error while the others finish.
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import functools
 from pathlib import Path
 import shutil
+import sys
 import time
 from typing import Any, Callable, Optional, Sequence
 
 from dvgt2_ros.bag import nuscenes, openscene
 from dvgt2_ros.bag.nuscenes_tables import NuScenesTables
 from dvgt2_ros.bag.writer import BagWriter
-from dvgt2_ros.fleet.engine import Engine, EngineOptions
+from dvgt2_ros.cli import EXIT_FAILURE, run_main
+from dvgt2_ros.fleet.engine import add_engine_arguments, Engine, EngineOptions
+from dvgt2_ros.fleet.engine import options_from_args
 from dvgt2_ros.fleet.errors import FleetError
 from dvgt2_ros.fleet.manifest import COMPLETE, decide, fingerprint, key_of, Manifest, MISSING
 from dvgt2_ros.fleet.manifest import skipped_entry, summarise
@@ -231,3 +235,50 @@ def _convert(conversion: Conversion, todo: list, out: Path, retries: int,
         for name in todo:     # every worker is gone: what an unfinished attempt staged can go
             if name not in finished or manifest.entry(name)['status'] != 'done':
                 shutil.rmtree(BagWriter(out / name).staging, ignore_errors=True)
+
+
+def add_fleet_arguments(parser: argparse.ArgumentParser, unit: str) -> None:
+    """Add --workers / --address (and the engine's options) and --retries to a converter CLI."""
+    add_engine_arguments(parser, f'{unit}s')
+    parser.add_argument('--retries', type=int, default=2,
+                        help=f'with --workers / --address: further attempts of a {unit} whose '
+                             'worker died (default: %(default)s)')
+
+
+def run_converter(prog: str, args: argparse.Namespace, unit: str,
+                  describe: Callable[[Any], list[str]],
+                  convert_here: Callable[[Callable[[Any], None]], list],
+                  conversion: Callable[[], Conversion]) -> int:
+    """Run a converter command: in this process, or as Ray tasks with --workers / --address.
+
+    Args:
+        prog: the executable, for messages.
+        args: its parsed arguments (out, no_progress, workers, address, retries, ...).
+        unit: 'scene' or 'log', for messages.
+        describe: the lines printed for one converted item's report.
+        convert_here: converts every item in process, calling its argument with each report.
+        conversion: builds the Conversion the fleet runs.
+
+    Returns:
+        The exit code: 0, or 1 when an item failed on the fleet (named); bad input in
+        process is a Dvgt2Error (exit 2) from run_main.
+    """
+    def report(rep) -> None:
+        print('\n'.join(describe(rep)))
+        sys.stdout.flush()
+
+    def body() -> int:
+        engine_options = options_from_args(args)
+        if args.workers is None and args.address is None:
+            reports = convert_here(report)
+            print(f'converted {len(reports)} {unit}(s) into {args.out}')
+            return 0
+        summary = convert_fleet(conversion(), args.out, retries=args.retries,
+                                engine_options=engine_options, progress=not args.no_progress)
+        if summary['failed_bags']:
+            print(f'{prog}: {len(summary["failed_bags"])} {unit}(s) failed: '
+                  f'{", ".join(map(repr, summary["failed_bags"]))}', file=sys.stderr)
+            return EXIT_FAILURE
+        return 0
+
+    return run_main(prog, body)

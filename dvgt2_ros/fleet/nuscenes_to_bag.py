@@ -23,9 +23,7 @@ from typing import Optional
 
 from dvgt2_ros.bag import nuscenes
 from dvgt2_ros.bag.writer import add_output_arguments
-from dvgt2_ros.cli import EXIT_FAILURE, run_main
-from dvgt2_ros.fleet.convert import convert_fleet, nuscenes_conversion
-from dvgt2_ros.fleet.engine import add_engine_arguments, options_from_args
+from dvgt2_ros.fleet.convert import add_fleet_arguments, nuscenes_conversion, run_converter
 
 PROG = 'nuscenes_to_bag'
 
@@ -56,10 +54,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--lidar', action='store_true',
                         help='also write LIDAR_TOP point clouds at key frames')
     add_output_arguments(parser)
-    add_engine_arguments(parser, 'scenes')
-    parser.add_argument('--retries', type=int, default=2,
-                        help='with --workers / --address: further attempts of a scene whose '
-                             'worker died (default: %(default)s)')
+    add_fleet_arguments(parser, 'scene')
     return parser
 
 
@@ -77,35 +72,15 @@ def describe(rep: nuscenes.SceneReport) -> list[str]:
 def main(argv: Optional[list] = None) -> int:
     """Command-line entry point of ``nuscenes_to_bag``; returns the exit code."""
     args = build_parser().parse_args(argv)
-
-    def report(rep: nuscenes.SceneReport) -> None:
-        print('\n'.join(describe(rep)))
-        sys.stdout.flush()
-
-    def body() -> int:
-        engine_options = options_from_args(args)
-        if args.workers is None and args.address is None:
-            reports = nuscenes.convert(args.dataroot, args.version, args.out, scenes=args.scene,
-                                       storage=args.storage, compress=args.compress,
-                                       sweeps=args.sweeps, lidar=args.lidar,
-                                       overwrite=args.overwrite, progress=not args.no_progress,
-                                       on_scene=report)
-            print(f'converted {len(reports)} scene(s) into {args.out}')
-            return 0
-        conversion = nuscenes_conversion(args.dataroot, args.version, args.out,
-                                         scenes=args.scene, storage=args.storage,
-                                         compress=args.compress, sweeps=args.sweeps,
-                                         lidar=args.lidar, overwrite=args.overwrite,
-                                         describe=describe)
-        summary = convert_fleet(conversion, args.out, retries=args.retries,
-                                engine_options=engine_options, progress=not args.no_progress)
-        if summary['failed_bags']:
-            print(f'{PROG}: {len(summary["failed_bags"])} scene(s) failed: '
-                  f'{", ".join(map(repr, summary["failed_bags"]))}', file=sys.stderr)
-            return EXIT_FAILURE
-        return 0
-
-    return run_main(PROG, body)
+    options = {'storage': args.storage, 'compress': args.compress, 'sweeps': args.sweeps,
+               'lidar': args.lidar, 'overwrite': args.overwrite}
+    return run_converter(
+        PROG, args, 'scene', describe,
+        convert_here=lambda report: nuscenes.convert(
+            args.dataroot, args.version, args.out, scenes=args.scene,
+            progress=not args.no_progress, on_scene=report, **options),
+        conversion=lambda: nuscenes_conversion(args.dataroot, args.version, args.out,
+                                               scenes=args.scene, describe=describe, **options))
 
 
 if __name__ == '__main__':

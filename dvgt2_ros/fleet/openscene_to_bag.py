@@ -22,9 +22,7 @@ from typing import Optional
 
 from dvgt2_ros.bag import openscene
 from dvgt2_ros.bag.writer import add_output_arguments
-from dvgt2_ros.cli import EXIT_FAILURE, run_main
-from dvgt2_ros.fleet.convert import convert_fleet, openscene_conversion
-from dvgt2_ros.fleet.engine import add_engine_arguments, options_from_args
+from dvgt2_ros.fleet.convert import add_fleet_arguments, openscene_conversion, run_converter
 
 PROG = 'openscene_to_bag'
 
@@ -49,10 +47,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--log', nargs='+', metavar='NAME',
                         help='log names (pkl stems) to convert (default: every log of the split)')
     add_output_arguments(parser)
-    add_engine_arguments(parser, 'logs')
-    parser.add_argument('--retries', type=int, default=2,
-                        help='with --workers / --address: further attempts of a log whose '
-                             'worker died (default: %(default)s)')
+    add_fleet_arguments(parser, 'log')
     return parser
 
 
@@ -65,32 +60,15 @@ def describe(rep: openscene.LogReport) -> list[str]:
 def main(argv: Optional[list] = None) -> int:
     """Command-line entry point of ``openscene_to_bag``; returns the exit code."""
     args = build_parser().parse_args(argv)
-
-    def report(rep: openscene.LogReport) -> None:
-        print('\n'.join(describe(rep)))
-        sys.stdout.flush()
-
-    def body() -> int:
-        engine_options = options_from_args(args)
-        if args.workers is None and args.address is None:
-            reports = openscene.convert(args.data_root, args.split, args.out, logs=args.log,
-                                        storage=args.storage, compress=args.compress,
-                                        overwrite=args.overwrite,
-                                        progress=not args.no_progress, on_log=report)
-            print(f'converted {len(reports)} log(s) into {args.out}')
-            return 0
-        conversion = openscene_conversion(args.data_root, args.split, args.out, logs=args.log,
-                                          storage=args.storage, compress=args.compress,
-                                          overwrite=args.overwrite, describe=describe)
-        summary = convert_fleet(conversion, args.out, retries=args.retries,
-                                engine_options=engine_options, progress=not args.no_progress)
-        if summary['failed_bags']:
-            print(f'{PROG}: {len(summary["failed_bags"])} log(s) failed: '
-                  f'{", ".join(map(repr, summary["failed_bags"]))}', file=sys.stderr)
-            return EXIT_FAILURE
-        return 0
-
-    return run_main(PROG, body)
+    options = {'storage': args.storage, 'compress': args.compress,
+               'overwrite': args.overwrite}
+    return run_converter(
+        PROG, args, 'log', describe,
+        convert_here=lambda report: openscene.convert(
+            args.data_root, args.split, args.out, logs=args.log,
+            progress=not args.no_progress, on_log=report, **options),
+        conversion=lambda: openscene_conversion(args.data_root, args.split, args.out,
+                                                logs=args.log, describe=describe, **options))
 
 
 if __name__ == '__main__':
