@@ -27,6 +27,7 @@ import sys
 from typing import Sequence
 
 from dvgt2_ros.cli import run_main, UsageError
+from dvgt2_ros.geometry import ns_to_s
 from dvgt2_ros.viewer.errors import ViewerError
 from dvgt2_ros.viewer.scene import add_source, read_results, ResultScene
 from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -106,7 +107,7 @@ class Renderer:
         self._frame_view(bev, index, trajectory)
         bev.legend(loc='lower left', fontsize=8, framealpha=0.85)
         title = (f'{self.scene.path.name}   frame {index + 1}/{len(frames)}   '
-                 f't = {(frame.stamp_ns - frames[0].stamp_ns) / 1e9:.2f} s')
+                 f't = {ns_to_s(frame.stamp_ns - frames[0].stamp_ns):.2f} s')
         bev.set_title(title, fontsize=10)
         self.texts.append(title)
         if self.scene.untrained:

@@ -17,17 +17,17 @@ Everything is in metres. Positions are in the odom frame of the run (the accumul
 
 from __future__ import annotations
 
-import bisect
 from dataclasses import dataclass, field
 import io
 import json
 from pathlib import Path
 from typing import Sequence
 
+from dvgt2_ros.bag.decode import nearest, pose_to_matrix
 from dvgt2_ros.bag.errors import BagError
 from dvgt2_ros.bag.reader import deserialize, open_bag, read_messages
 from dvgt2_ros.bag.topics import GT_EGO_FUTURE
-from dvgt2_ros.geometry import quat_to_matrix, stamp_to_ns, transform_matrix
+from dvgt2_ros.geometry import NS_PER_S, stamp_to_ns
 from dvgt2_ros.runtime.clouds import CLOUD_DTYPE
 from dvgt2_ros.runtime.errors import RuntimeInputError
 from dvgt2_ros.runtime.images import decode_raw, RawImage
@@ -113,12 +113,6 @@ class ResultScene:
     def ego_path(self) -> np.ndarray:
         """Return the ego positions (x, y) in odom of every frame: [T, 2]."""
         return np.array([f.pose[:2, 3] for f in self.frames]).reshape(-1, 2)
-
-
-def _pose_matrix(pose) -> np.ndarray:
-    q = pose.orientation
-    return transform_matrix([pose.position.x, pose.position.y, pose.position.z],
-                            quat_to_matrix([q.w, q.x, q.y, q.z]))
 
 
 def _cloud(msg) -> np.ndarray:
@@ -213,8 +207,8 @@ def _frame(stamp: int, parts: dict) -> ResultFrame:
     else:
         points = np.zeros((0, 3), np.float32)
         colors, confidence, view = np.zeros((0, 3), np.uint8), np.zeros(0), np.zeros(0, int)
-    pose = _pose_matrix(parts['odom'].pose.pose) if 'odom' in parts else np.eye(4)
-    motion = _pose_matrix(parts['ego_motion'].pose) if 'ego_motion' in parts else np.eye(4)
+    pose = pose_to_matrix(parts['odom'].pose.pose) if 'odom' in parts else np.eye(4)
+    motion = pose_to_matrix(parts['ego_motion'].pose) if 'ego_motion' in parts else np.eye(4)
     lines, scores = [], []
     if 'trajectory_candidates' in parts:
         for marker in sorted((m for m in parts['trajectory_candidates'].markers if m.points),
@@ -266,6 +260,7 @@ def add_source(scene: ResultScene, source: str | Path, images: bool = True) -> N
     """
     source = Path(source)
     stamps = [f.stamp_ns for f in scene.frames]
+    stamp_array = np.asarray(stamps, dtype=np.int64)
     best: dict[tuple[int, str], tuple[int, str, bytes]] = {}
     truth: dict[int, np.ndarray] = {}
     try:
@@ -277,7 +272,7 @@ def add_source(scene: ResultScene, source: str | Path, images: bool = True) -> N
             for conn, _, raw in read_messages(reader, source, wanted):
                 msg = deserialize(reader, raw, conn, source)
                 stamp = stamp_to_ns(msg.header.stamp)
-                index = _nearest(stamps, stamp)
+                index = nearest(stamp_array, stamp)
                 if index is None:
                     continue
                 if conn.topic == GT_EGO_FUTURE:
@@ -287,7 +282,7 @@ def add_source(scene: ResultScene, source: str | Path, images: bool = True) -> N
                     continue
                 gap = abs(stamp - stamps[index])
                 key = (index, conn.topic)
-                if gap <= IMAGE_MATCH_S * 1e9 and (key not in best or gap < best[key][0]):
+                if gap <= IMAGE_MATCH_S * NS_PER_S and (key not in best or gap < best[key][0]):
                     best[key] = (gap, conn.msgtype, msg)
     except BagError as exc:
         raise ViewerError(str(exc)) from None
@@ -297,15 +292,6 @@ def add_source(scene: ResultScene, source: str | Path, images: bool = True) -> N
             frame.ground_truth = truth[index]
         frame.images = [thumbnail(best[(index, cam)][2], best[(index, cam)][1])
                         for cam in cameras if (index, cam) in best]
-
-
-def _nearest(stamps: list[int], stamp: int) -> int | None:
-    """Index of the frame stamp nearest to `stamp` (None without frames)."""
-    if not stamps:
-        return None
-    at = bisect.bisect_left(stamps, stamp)
-    options = [i for i in (at - 1, at) if 0 <= i < len(stamps)]
-    return min(options, key=lambda i: abs(stamps[i] - stamp))
 
 
 def thumbnail(msg, msgtype: str, width: int = THUMB_WIDTH) -> np.ndarray:

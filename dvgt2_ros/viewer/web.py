@@ -141,12 +141,12 @@ class SceneView:
                                         GROUND_TRUTH_RGB, thickness=0.25)
             else:
                 scene.remove_by_name('/ground_truth')
-            from dvgt2_ros.geometry import matrix_to_quat
+            from dvgt2_ros.geometry import matrix_to_quat, ns_to_s
             scene.add_frame('/ego', axes_length=2.0, axes_radius=0.1,
                             wxyz=tuple(matrix_to_quat(frame.pose[:3, :3])),
                             position=tuple(frame.pose[:3, 3]))
             self._show_images(frame)
-            t = (frame.stamp_ns - frames[0].stamp_ns) / 1e9
+            t = ns_to_s(frame.stamp_ns - frames[0].stamp_ns)
             self.info.content = (f'frame {index + 1}/{len(frames)}, t = {t:.2f} s, '
                                  f'{len(points):,} points')
 
