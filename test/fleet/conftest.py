@@ -10,6 +10,7 @@ whose every process carries a test tag in its environment (:func:`fleet_env`), w
 are found afterwards, wherever they were reparented.
 """
 
+import contextlib
 import os
 from pathlib import Path
 import pickle
@@ -25,6 +26,7 @@ from dvgt2_ros.ros.runner import main as run_bag
 import numpy as np
 from PIL import Image
 import pytest
+import torch
 
 ROOT = Path(__file__).resolve().parents[2]
 PARAMS = str(ROOT / 'config' / 'nuscenes.yaml')
@@ -35,6 +37,11 @@ FRAMES = 3
 WIDTH, HEIGHT = 160, 90
 TEST_TAG = 'DVGT2_FLEET_TEST'
 VERSION = 'v1.0-mini'
+#: run_fleet's workers for the equality tests: one CPU each, so one torch thread, as the
+#: run_bag references get (CPU kernels split their sums by thread count, so outputs are
+#: byte-equal only at equal thread counts).
+WORKER_ARGS = ('--workers', '2', '--cpus-per-worker', '1')
+REFERENCE_THREADS = 1
 
 
 @pytest.fixture(scope='package')
@@ -56,17 +63,18 @@ def bags(dataset):
 def reference(bags):
     """Return a folder with what `run_bag BAG --out REF/<name> --npz REF/<name>.npz` writes."""
     ref = bags.parent / 'reference'
-    for name in SCENES:
-        assert run_bag([str(bags / name), '--params-file', PARAMS, *OVERRIDES, '--out',
-                        str(ref / name), '--npz', str(ref / f'{name}.npz'), '--npz-points',
-                        '--no-progress']) == 0
+    with worker_threads():
+        for name in SCENES:
+            assert run_bag([str(bags / name), '--params-file', PARAMS, *OVERRIDES, '--out',
+                            str(ref / name), '--npz', str(ref / f'{name}.npz'), '--npz-points',
+                            '--no-progress']) == 0
     return ref
 
 
 @pytest.fixture(scope='package')
 def engine():
     """One local Ray instance (2 CPUs, loopback) for the in-process tests of the package."""
-    with Engine(EngineOptions(workers=2)) as shared:
+    with Engine(EngineOptions(workers=2, cpus_per_worker=1.0)) as shared:
         yield shared
 
 
@@ -75,8 +83,19 @@ def fleet_out(engine, bags, reference):
     """Return the output of run_fleet on the three bags with 2 workers, npz and points."""
     out = bags.parent / 'fleet'
     assert run_fleet([str(bags), '--params-file', PARAMS, *OVERRIDES, '--out', str(out),
-                      '--npz', '--npz-points', '--workers', '2', '--no-progress']) == 0
+                      '--npz', '--npz-points', *WORKER_ARGS, '--no-progress']) == 0
     return out
+
+
+@contextlib.contextmanager
+def worker_threads():
+    """Run the model in this process with the torch threads of one worker of WORKER_ARGS."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(REFERENCE_THREADS)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(threads)
 
 
 def fleet_env(tag: str) -> dict:
@@ -161,11 +180,13 @@ def fleet_tools():
         root = ROOT
         params = PARAMS
         overrides = OVERRIDES
+        worker_args = WORKER_ARGS
         scenes = SCENES
         frames = FRAMES
         test_tag = TEST_TAG
         version = VERSION
         env = staticmethod(fleet_env)
+        worker_threads = staticmethod(worker_threads)
         command = staticmethod(command)
         same_files = staticmethod(same_files)
         same_npz = staticmethod(same_npz)

@@ -14,9 +14,10 @@ import pytest
 def sequential(bags, fleet_tools, tmp_path_factory):
     """Return the output of today's evaluate on the same bags (it runs the model itself)."""
     out = tmp_path_factory.mktemp('sequential') / 'eval'
-    assert sequential_evaluate([str(bags), '--params-file', fleet_tools.params,
-                                *fleet_tools.overrides, '--out', str(out),
-                                '--no-progress']) == 0
+    with fleet_tools.worker_threads():
+        assert sequential_evaluate([str(bags), '--params-file', fleet_tools.params,
+                                    *fleet_tools.overrides, '--out', str(out),
+                                    '--no-progress']) == 0
     return out
 
 

@@ -78,7 +78,7 @@ def test_one_task_per_bag_loads_the_model_for_every_bag(engine, bags, reference,
     out = tmp_path / 'tasks'
     assert main([str(bags / fleet_tools.scenes[0]), str(bags / fleet_tools.scenes[1]),
                  '--params-file', fleet_tools.params, *fleet_tools.overrides, '--out', str(out),
-                 '--workers', '2', '--task-per-bag', '--no-progress']) == 0
+                 *fleet_tools.worker_args, '--task-per-bag', '--no-progress']) == 0
     printed = capsys.readouterr().out
     assert '2 bag(s): 2 done, 0 failed, 0 skipped; 6 frames' in printed
     assert 'frames/s while busy' in printed
@@ -108,7 +108,7 @@ def test_a_rerun_recomputes_nothing_and_a_missing_bag_only_that(fleet_out, bags,
     (out / f'{victim}.npz').unlink()
     assert main([str(bags), '--params-file', fleet_tools.params,
                  *fleet_tools.overrides, '--out', str(out), '--npz', '--npz-points',
-                 '--workers', '2', '--no-progress']) == 0
+                 *fleet_tools.worker_args, '--no-progress']) == 0
     assert '3 bag(s): 1 done, 0 failed, 2 skipped' in capsys.readouterr().out
     _, entries = manifest_of(out)
     assert [e['status'] for e in entries.values()] == ['skipped', 'done', 'skipped']
@@ -136,7 +136,7 @@ def test_a_corrupt_bag_fails_with_its_error_while_the_others_finish(
     mcap.write_bytes(mcap.read_bytes()[:4000])          # truncated mid-chunk
     out = tmp_path / 'out'
     code = main([str(inputs), '--params-file', fleet_tools.params, *fleet_tools.overrides,
-                 '--out', str(out), '--npz', '--workers', '2', '--no-progress'])
+                 '--out', str(out), '--npz', *fleet_tools.worker_args, '--no-progress'])
     captured = capsys.readouterr()
     assert code == 1
     assert "1 bag(s) failed: 'corrupt'" in captured.err
@@ -200,7 +200,7 @@ def test_a_worker_killed_mid_bag_costs_an_attempt_and_leaves_nothing(
         bags, reference, tmp_path, fleet_tools, tag):
     out = tmp_path / 'out'
     proc = start(fleet_tools, tag, bags, '--params-file', fleet_tools.params,
-                 *fleet_tools.overrides, '--out', out, '--workers', '2', '--no-progress')
+                 *fleet_tools.overrides, '--out', out, *fleet_tools.worker_args, '--no-progress')
     killed, staged = [], []
     deadline = time.monotonic() + TIMEOUT_S
     while not killed and proc.poll() is None and time.monotonic() < deadline:
@@ -227,7 +227,7 @@ def test_a_worker_killed_mid_bag_costs_an_attempt_and_leaves_nothing(
 def test_ctrl_c_leaves_no_ray_process_and_no_partial_output(bags, tmp_path, fleet_tools, tag):
     out = tmp_path / 'out'
     proc = start(fleet_tools, tag, bags, '--params-file', fleet_tools.params,
-                 *fleet_tools.overrides, '--out', out, '--npz', '--workers', '2')
+                 *fleet_tools.overrides, '--out', out, '--npz', *fleet_tools.worker_args)
     deadline = time.monotonic() + TIMEOUT_S
     while not busy_workers(proc.pid) and proc.poll() is None and time.monotonic() < deadline:
         time.sleep(0.05)
@@ -273,7 +273,7 @@ def test_address_joins_a_running_head_and_leaves_it_running(bags, reference, tmp
         out = tmp_path / 'out'
         proc = start(fleet_tools, driver_env, bags, '--params-file', fleet_tools.params,
                      *fleet_tools.overrides, '--out', out, '--npz', '--npz-points',
-                     '--address', f'127.0.0.1:{port}', '--workers', '2', '--no-progress')
+                     '--address', f'127.0.0.1:{port}', *fleet_tools.worker_args, '--no-progress')
         output = finish(proc)
         assert proc.returncode == 0, output
         assert 'cluster Ray (127.0.0.1)' in output

@@ -15,7 +15,10 @@ import sys
 import time
 
 from dvgt2_ros.bag import nuscenes
+from dvgt2_ros.bag.reader import open_bag
 from dvgt2_ros.bag.sample_scene import make_sample_scene
+from dvgt2_ros.bag.topics import EGO_ACCEL, EGO_COMMAND, EGO_ODOM, NUSCENES_CAMERAS
+from dvgt2_ros.bag.topics import nuscenes_image_topic
 from dvgt2_ros.export.cli import main as export_main
 from dvgt2_ros.ros.runner import run
 from dvgt2_ros.runtime import RuntimeInputError
@@ -27,6 +30,9 @@ import yaml
 ROOT = Path(__file__).resolve().parents[2]
 PARAMS = ROOT / 'config' / 'nuscenes.yaml'
 OVERRIDES = ['device:=cpu', 'warmup:=false', 'points_stride:=8']
+CAMERAS = [nuscenes_image_topic(channel) for channel in NUSCENES_CAMERAS]
+NODE_START_S = 120
+PLAY_S = 300
 
 
 @pytest.fixture(scope='module')
@@ -74,28 +80,40 @@ def test_a_model_for_another_rig_is_refused_at_start(scene):
 
 
 @pytest.mark.ros
-def test_the_node_runs_the_exported_step(scene, tmp_path):
-    _, model = scene
+def test_the_node_runs_the_exported_step_on_the_sample_bag(scene, tmp_path):
+    """dvgt2_node on onnxruntime, the sample bag played closed-loop: a result for every set."""
+    bag, model = scene
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', ROS_DOMAIN_ID='67')
     node = [sys.executable, '-m', 'dvgt2_ros.ros.dvgt2_node', '--ros-args', '--params-file',
             str(PARAMS), '-p', 'backend:=onnxruntime', '-p', f'onnx_model:={model}', '-p',
-            'device:=cpu', '-p', 'untrained_warning_period:=600.0']
-    process = subprocess.Popen(node, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                               text=True)
+            'device:=cpu', '-p', 'untrained_warning_period:=600.0', '-p', 'use_sim_time:=true',
+            '-p', 'camera_timeout:=10.0']
+    log = tmp_path / 'node.log'
+    with log.open('w') as sink:
+        process = subprocess.Popen(node, env=env, stdout=sink, stderr=subprocess.STDOUT)
     try:
-        lines, deadline = [], time.monotonic() + 120
-        while time.monotonic() < deadline:
-            line = process.stdout.readline()
-            lines.append(line)
-            if 'warm-up frame' in line or process.poll() is not None:
-                break
-        text = ''.join(lines)
-        assert 'on onnxruntime' in text and 'warm-up frame' in text, text
+        deadline = time.monotonic() + NODE_START_S
+        while 'DVGT-2 ready' not in log.read_text() and process.poll() is None \
+                and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert 'DVGT-2 ready' in log.read_text(), log.read_text()
+        assert 'on onnxruntime' in log.read_text(), log.read_text()
+        played = subprocess.run(
+            [sys.executable, '-m', 'dvgt2_ros.ros.player', str(bag), '--wait-for-subscribers',
+             '1', '--wait-all-topics', '--wait-timeout', '120', '--topics', *CAMERAS,
+             EGO_ODOM, EGO_ACCEL, EGO_COMMAND, '--pace-topic', CAMERAS[0],
+             '--pace-result', '/dvgt2/trajectory', '--pace-timeout', '60', '--pace-strict',
+             '--record', str(tmp_path / 'results'), '--record-topics', '/dvgt2/trajectory',
+             '/dvgt2/ego_motion'], env=env, capture_output=True, text=True, timeout=PLAY_S)
+        assert played.returncode == 0, played.stdout + played.stderr + log.read_text()
         process.send_signal(signal.SIGINT)
-        assert process.wait(timeout=30) == 0
+        assert process.wait(timeout=30) == 0, log.read_text()
     finally:
         if process.poll() is None:
             process.kill()
+    with open_bag(tmp_path / 'results') as reader:
+        counts = {c.topic: c.msgcount for c in reader.connections}
+    assert counts == {'/dvgt2/trajectory': 3, '/dvgt2/ego_motion': 3}, counts
     wrong = tmp_path / 'eight.yaml'
     config = yaml.safe_load((ROOT / 'config' / 'openscene.yaml').read_text())
     wrong.write_text(yaml.safe_dump(config))
