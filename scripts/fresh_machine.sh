@@ -18,10 +18,17 @@ git clone -q "$ROOT" "$WORK/p"
 cd "$WORK/p"
 revision=$(git rev-parse --short HEAD)
 
-# seconds NAME COMMAND...: run COMMAND with its output in $WORK/NAME.log, print its seconds
+LOGS=$ROOT/output/fresh_machine
+# seconds NAME COMMAND...: run COMMAND with its output in $WORK/NAME.log, print its seconds;
+# on failure the whole log is kept in output/fresh_machine/NAME.log (the clone is removed)
 seconds() {
   local name=$1 start=$SECONDS; shift
-  "$@" > "$WORK/$name.log" 2>&1 || { tail -n 30 "$WORK/$name.log" >&2; return 1; }
+  "$@" > "$WORK/$name.log" 2>&1 || {
+    mkdir -p "$LOGS" && cp "$WORK/$name.log" "$LOGS/$name.log"
+    tail -n 30 "$WORK/$name.log" >&2
+    echo "fresh_machine.sh: $name failed; its whole log: $LOGS/$name.log" >&2
+    return 1
+  }
   echo $((SECONDS - start))
 }
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from dvgt2_ros.bag.errors import BagError
-from dvgt2_ros.geometry import invert_transform, NS_PER_S, transform_matrix
+from dvgt2_ros.geometry import invert_transform, NS_PER_S, stamp_to_ns, transform_matrix
 from dvgt2_ros.runtime.images import CompressedImage, RawImage
 import numpy as np
 
@@ -94,6 +94,28 @@ def image_payload(msg, msgtype: str) -> RawImage | CompressedImage:
         return CompressedImage(msg.format, msg.data)
     return RawImage(msg.encoding, int(msg.height), int(msg.width), int(msg.step), msg.data,
                     bool(msg.is_bigendian))
+
+
+def add_transforms(msg, is_static: bool, static: dict[str, tuple[str, np.ndarray]],
+                   ego: list[tuple[int, np.ndarray]], parent_frame: str, ego_frame: str) -> None:
+    """Add the transforms of one tf2_msgs/TFMessage to what a bag reader collects.
+
+    Args:
+        msg: the message, from /tf_static (`is_static`) or /tf.
+        is_static: whether it came from /tf_static.
+        static: child frame -> (parent frame, T_parent_child [4, 4]); /tf_static entries land
+            here (a later one replaces an earlier one, as tf2 does).
+        ego: (stamp ns, T_parent_ego [4, 4]) of every /tf entry `parent_frame` -> `ego_frame`.
+        parent_frame: the fixed frame of the ego trajectory (e.g. 'map').
+        ego_frame: the vehicle frame (e.g. 'base_link').
+    """
+    for tf in msg.transforms:
+        parent, child = frame_name(tf.header.frame_id), frame_name(tf.child_frame_id)
+        matrix = transform_to_matrix(tf.transform)
+        if is_static:
+            static[child] = (parent, matrix)
+        elif (parent, child) == (parent_frame, ego_frame):
+            ego.append((stamp_to_ns(tf.header.stamp), matrix))
 
 
 def static_transform(static: dict[str, tuple[str, np.ndarray]], target: str, source: str,

@@ -18,8 +18,8 @@ from pathlib import Path
 from typing import Optional
 
 from dvgt2_ros.bag import topics as bag_topics
-from dvgt2_ros.bag.decode import (camera_model, CameraModel, cloud_xyz, frame_name, nearest,
-                                  pose_to_matrix, static_transform, transform_to_matrix)
+from dvgt2_ros.bag.decode import (add_transforms, camera_model, CameraModel, cloud_xyz,
+                                  frame_name, nearest, pose_to_matrix, static_transform)
 from dvgt2_ros.bag.errors import BagError
 from dvgt2_ros.bag.reader import deserialize, open_bag, read_messages
 from dvgt2_ros.bag.typestore import typestore
@@ -213,14 +213,8 @@ def read_ground_truth(bag: Path, camera_topics) -> GroundTruth:
                 msg = deserialize(reader, raw, connection, bag)
                 where = f'{str(bag)!r} {topic} at {ns_to_s(log_ns):.3f} s'
                 if topic in (bag_topics.TF, bag_topics.TF_STATIC):
-                    for tf in msg.transforms:
-                        parent = frame_name(tf.header.frame_id)
-                        child = frame_name(tf.child_frame_id)
-                        matrix = transform_to_matrix(tf.transform)
-                        if topic == bag_topics.TF_STATIC:
-                            gt.static[child] = (parent, matrix)
-                        elif (parent, child) == (bag_topics.MAP_FRAME, bag_topics.BASE_FRAME):
-                            ego.append((stamp_to_ns(tf.header.stamp), matrix))
+                    add_transforms(msg, topic == bag_topics.TF_STATIC, gt.static, ego,
+                                   bag_topics.MAP_FRAME, bag_topics.BASE_FRAME)
                 elif topic == bag_topics.GT_EGO_FUTURE:
                     poses = [pose_to_matrix(p.pose) for p in msg.poses]
                     poses = np.stack(poses) if poses else np.zeros((0, 4, 4))

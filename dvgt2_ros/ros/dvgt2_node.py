@@ -14,13 +14,14 @@ sets are counted as dropped) and publishes.
 
 from __future__ import annotations
 
+import signal
 import sys
 import threading
 import time
 import traceback
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from dvgt2_ros.cli import one_line, run_main, Terminated
+from dvgt2_ros.cli import one_line, run_main
 from dvgt2_ros.geometry import ns_to_s, stamp_to_ns
 from dvgt2_ros.ros import messages, parameters
 from dvgt2_ros.ros.qos import OUTPUT_QOS
@@ -41,6 +42,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import qos_profile_sensor_data
+from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import CompressedImage as CompressedImageMsg
 from sensor_msgs.msg import Image as ImageMsg
 from sensor_msgs.msg import PointCloud2
@@ -52,6 +54,8 @@ from visualization_msgs.msg import MarkerArray
 STATUS_WINDOW_S = 5.0
 #: Distinct errors whose traceback is logged (the first time each occurs).
 MAX_LOGGED_FAILURES = 64
+#: How often the spin loop looks at the stop request of a signal (s).
+STOP_POLL_S = 0.1
 
 
 class Dvgt2Node(Node):
@@ -338,7 +342,14 @@ def main(args: list[str] | None = None) -> int:
 
 def _spin(argv: list[str], args: list[str] | None) -> int:
     unknown = parameters.check_command_line(argv)
-    rclpy.init(args=args)
+    # Ctrl-C and SIGTERM only ask the spin loop to stop; the node and then the context are
+    # torn down here, in order. rclpy's own handler shuts the context down from its signal
+    # thread instead, and a spin that is just building its wait set then fails ("the given
+    # context is not valid": exit 1, seen at about one Ctrl-C in five right after start-up).
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = threading.Event()
+    previous = {sig: signal.signal(sig, lambda *_: stop.set())
+                for sig in (signal.SIGINT, signal.SIGTERM)}
     node = None
     try:
         try:
@@ -351,13 +362,16 @@ def _spin(argv: list[str], args: list[str] | None) -> int:
                                       f'settings of {NODE_NAME} (see dvgt2_node --help)')
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException, Terminated):
+        while not stop.is_set() and rclpy.ok():
+            executor.spin_once(timeout_sec=STOP_POLL_S)
+    except ExternalShutdownException:
         pass
     finally:
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
     return 0
 
 

@@ -26,9 +26,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from dvgt2_ros.bag import topics as bag_topics
-from dvgt2_ros.bag.decode import (camera_model, CameraModel, cloud_xyz, frame_name,
-                                  image_payload, nearest, static_transform,
-                                  transform_to_matrix)
+from dvgt2_ros.bag.decode import (add_transforms, camera_model, CameraModel, cloud_xyz,
+                                  image_payload, nearest, static_transform)
 from dvgt2_ros.bag.errors import BagError
 from dvgt2_ros.bag.reader import deserialize, open_bag, read_messages
 from dvgt2_ros.geometry import interpolate_transform, NS_PER_S, stamp_to_ns
@@ -129,14 +128,8 @@ class BagIndex:
                                 index.frames.append(Frame(synced.stamp_ns,
                                                           list(synced.stamps_ns)))
                     elif topic in (bag_topics.TF, bag_topics.TF_STATIC):
-                        for tf in msg.transforms:
-                            parent = frame_name(tf.header.frame_id)
-                            child = frame_name(tf.child_frame_id)
-                            matrix = transform_to_matrix(tf.transform)
-                            if topic == bag_topics.TF_STATIC:
-                                index.static[child] = (parent, matrix)
-                            elif (parent, child) == (bag_topics.MAP_FRAME, base_frame):
-                                ego.append((stamp_to_ns(tf.header.stamp), matrix))
+                        add_transforms(msg, topic == bag_topics.TF_STATIC, index.static, ego,
+                                       bag_topics.MAP_FRAME, base_frame)
                     elif topic in info_topics:
                         cams.setdefault(info_topics[topic], []).append(
                             (stamp_to_ns(msg.header.stamp), camera_model(msg)))

@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import dataclasses
 import json
 import os
 from pathlib import Path
@@ -31,7 +30,8 @@ import tempfile
 from dvgt2_ros.bag import nuscenes
 from dvgt2_ros.bag.sample_scene import make_sample_scene
 from dvgt2_ros.geometry import invert_transform
-from dvgt2_ros.model import config_from_official, DVGT2, DVGT2Config, load_model
+from dvgt2_ros.model import DVGT2, DVGT2Config, load_model
+from dvgt2_ros.model import golden as golden_models
 from dvgt2_ros.training.forward import prepare_for_training
 from dvgt2_ros.training.losses import loss_terms, TERM_NAMES
 from dvgt2_ros.training.optim import (build_optimizer, clip_gradients, clip_groups, lr_at,
@@ -53,16 +53,7 @@ PARAMS = {'camera_topics': ['/cam_front/image_rect/compressed',
 
 def golden_model(golden: Path, ego_status: bool) -> DVGT2:
     """Build the tiny golden model (strict load), in training semantics."""
-    from safetensors.torch import load_file
-    config = config_from_official(golden / 'tiny_config.json')
-    config = config.replace(ego_head=dataclasses.replace(config.ego_head,
-                                                         enable_ego_status=ego_status))
-    model = DVGT2(config)
-    state = load_file(str(golden / 'tiny_state_dict.safetensors'))
-    if ego_status:
-        state.update(load_file(str(golden / 'tiny_state_dict_ego_status_extra.safetensors')))
-    model.load_state_dict(state, strict=True)
-    return prepare_for_training(model)
+    return prepare_for_training(golden_models.build(golden, ego_status))
 
 
 def golden_figures(golden: Path) -> dict:

@@ -4,8 +4,9 @@
 
 from dvgt2_ros.bag import BagError
 from dvgt2_ros.bag.builders import make_camera_info, make_point_cloud, make_pose, make_transform
-from dvgt2_ros.bag.decode import (camera_model, cloud_xyz, frame_name, nearest, pose_to_matrix,
-                                  static_transform, transform_to_matrix)
+from dvgt2_ros.bag.builders import make_tf_message
+from dvgt2_ros.bag.decode import (add_transforms, camera_model, cloud_xyz, frame_name, nearest,
+                                  pose_to_matrix, static_transform, transform_to_matrix)
 from dvgt2_ros.bag.topics import camera_info_topic_of
 from dvgt2_ros.geometry import transform_matrix, yaw_to_quat
 import numpy as np
@@ -18,6 +19,18 @@ def test_transforms_and_poses_round_trip_through_the_builders():
     assert np.allclose(transform_to_matrix(tf.transform), expected)
     assert np.allclose(pose_to_matrix(make_pose((1.0, -2.0, 0.5), yaw_to_quat(0.3))), expected)
     assert frame_name('/base_link') == frame_name('base_link') == 'base_link'
+
+
+def test_add_transforms_keeps_the_static_tree_and_the_ego_trajectory():
+    static, ego = {}, []
+    cam = make_transform(5, 'base_link', '/cam', (1.0, 0.0, 1.5), yaw_to_quat(0.5))
+    add_transforms(make_tf_message([cam]), True, static, ego, 'map', 'base_link')
+    assert list(static) == ['cam'] and static['cam'][0] == 'base_link' and ego == []
+    moves = [make_transform(7 * 10**9 + 3, '/map', 'base_link', (2.0, 1.0, 0.0), yaw_to_quat(1.0)),
+             make_transform(8, 'map', 'other', (0.0, 0.0, 0.0), yaw_to_quat(0.0))]
+    add_transforms(make_tf_message(moves), False, static, ego, 'map', 'base_link')
+    assert list(static) == ['cam'] and [stamp for stamp, _ in ego] == [7 * 10**9 + 3]
+    assert np.allclose(ego[0][1], transform_matrix((2.0, 1.0, 0.0), yaw_to_quat(1.0)))
 
 
 def test_camera_model_of_a_camera_info():

@@ -101,3 +101,31 @@ def test_unknown_names_are_warned_about_and_ros_names_accepted(tmp_path):
     finally:
         if process.poll() is None:
             process.kill()
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
+def test_a_signal_right_after_start_up_exits_cleanly(sig, tmp_path):
+    # rclpy's own handler shut the context down from its thread while the first spin built its
+    # wait set: "the given context is not valid", exit 1 (as often as 5 in 5 on a busy machine).
+    # The warning about an unknown name is the node's last line before it spins.
+    path = params_file(tmp_path, 'dvgt2:\n  ros__parameters:\n    windw: 5\n    warmup: false\n')
+    for attempt in range(3):
+        process = subprocess.Popen([*NODE, '--ros-args', '--params-file', path, '-p',
+                                    'device:=cpu', '-p', 'untrained_warning_period:=600.0'],
+                                   env=node_env(), stdout=subprocess.PIPE,
+                                   stderr=subprocess.STDOUT, text=True)
+        try:
+            lines, deadline = [], time.monotonic() + 120
+            while time.monotonic() < deadline and not any('ignoring' in ln for ln in lines):
+                line = process.stdout.readline()
+                if not line and process.poll() is not None:
+                    break
+                lines.append(line)
+            process.send_signal(sig)
+            output, _ = process.communicate(timeout=30)
+            assert process.returncode == 0, (attempt, ''.join(lines) + output)
+            assert 'Traceback' not in output
+        finally:
+            if process.poll() is None:
+                process.kill()

@@ -2,13 +2,10 @@
 # SPDX-License-Identifier: Apache-2.0
 """Shared helpers of the training tests: the golden training step and its tiny models."""
 
-import dataclasses
-
-from dvgt2_ros.model import config_from_official, DVGT2
+from dvgt2_ros.model.golden import build
 from dvgt2_ros.training.forward import prepare_for_training
 import numpy as np
 import pytest
-from safetensors.torch import load_file
 import torch
 
 VARIANTS = ('default', 'ego_status')
@@ -18,16 +15,7 @@ BATCH_KEYS = ('images', 'ego_status', 'points_in_ego_n', 'point_masks', 'ego_pas
 
 def golden_model(golden, ego_status=False):
     """Build the tiny golden model (plus the ego-status extra weights), strict load."""
-    config = config_from_official(golden / 'tiny_config.json')
-    if ego_status:
-        config = config.replace(ego_head=dataclasses.replace(config.ego_head,
-                                                             enable_ego_status=True))
-    model = DVGT2(config)
-    state = load_file(str(golden / 'tiny_state_dict.safetensors'))
-    if ego_status:
-        state.update(load_file(str(golden / 'tiny_state_dict_ego_status_extra.safetensors')))
-    model.load_state_dict(state, strict=True)
-    return prepare_for_training(model)
+    return prepare_for_training(build(golden, ego_status))
 
 
 @pytest.fixture(scope='session')
