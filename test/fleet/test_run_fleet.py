@@ -225,8 +225,13 @@ def test_a_worker_killed_mid_bag_costs_an_attempt_and_leaves_nothing(
 
 
 def test_ctrl_c_leaves_no_ray_process_and_no_partial_output(bags, tmp_path, fleet_tools, tag):
+    # twelve bags: work is still queued when Ctrl-C comes, however late the busy worker is seen
+    many = tmp_path / 'bags'
+    for copy in range(4):
+        for name in fleet_tools.scenes:
+            shutil.copytree(bags / name, many / f'{name}-{copy}')
     out = tmp_path / 'out'
-    proc = start(fleet_tools, tag, bags, '--params-file', fleet_tools.params,
+    proc = start(fleet_tools, tag, many, '--params-file', fleet_tools.params,
                  *fleet_tools.overrides, '--out', out, '--npz', *fleet_tools.worker_args)
     deadline = time.monotonic() + TIMEOUT_S
     while not busy_workers(proc.pid) and proc.poll() is None and time.monotonic() < deadline:
