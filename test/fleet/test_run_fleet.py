@@ -176,11 +176,21 @@ def test_bad_arguments_exit_2_before_any_work(bags, tmp_path, fleet_tools, capsy
 # As a program: its own Ray, watched from outside
 # ----------------------------------------------------------------------------------------------
 
+def interruptible():
+    """Give the child the default Ctrl-C, as a terminal's foreground job has.
+
+    A test run started in the background by a shell without job control (`bash x.sh &`)
+    inherits SIGINT ignored, and so would the command: Python then never raises
+    KeyboardInterrupt.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def start(fleet_tools, tag_or_env, *args):
     env = tag_or_env if isinstance(tag_or_env, dict) else fleet_tools.env(tag_or_env)
     return subprocess.Popen(fleet_tools.command('run_fleet', *args), env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                            start_new_session=True)
+                            start_new_session=True, preexec_fn=interruptible)
 
 
 def busy_workers(pid):
