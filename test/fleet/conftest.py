@@ -40,8 +40,8 @@ VERSION = 'v1.0-mini'
 #: run_fleet's workers for the equality tests: one CPU each, so one torch thread, as the
 #: run_bag references get (CPU kernels split their sums by thread count, so outputs are
 #: byte-equal only at equal thread counts).
-WORKER_ARGS = ('--workers', '2', '--cpus-per-worker', '1')
-REFERENCE_THREADS = 1
+WORKER_CPUS = 1
+WORKER_ARGS = ('--workers', '2', '--cpus-per-worker', str(WORKER_CPUS))
 
 
 @pytest.fixture(scope='package')
@@ -74,7 +74,7 @@ def reference(bags):
 @pytest.fixture(scope='package')
 def engine():
     """One local Ray instance (2 CPUs, loopback) for the in-process tests of the package."""
-    with Engine(EngineOptions(workers=2, cpus_per_worker=1.0)) as shared:
+    with Engine(EngineOptions(workers=2, cpus_per_worker=float(WORKER_CPUS))) as shared:
         yield shared
 
 
@@ -91,7 +91,7 @@ def fleet_out(engine, bags, reference):
 def worker_threads():
     """Run the model in this process with the torch threads of one worker of WORKER_ARGS."""
     threads = torch.get_num_threads()
-    torch.set_num_threads(REFERENCE_THREADS)
+    torch.set_num_threads(WORKER_CPUS)
     try:
         yield
     finally:

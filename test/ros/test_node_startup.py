@@ -27,6 +27,24 @@ def node_env():
     return env
 
 
+def start_node(path):
+    """Start the node on a parameter file (CPU, the untrained warning quiet)."""
+    return subprocess.Popen([*NODE, '--ros-args', '--params-file', path, '-p', 'device:=cpu',
+                             '-p', 'untrained_warning_period:=600.0'], env=node_env(),
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+
+def read_until(process, marker, timeout_s=120):
+    """Return the node's output up to the first line holding `marker` (or its end)."""
+    lines, deadline = [], time.monotonic() + timeout_s
+    while time.monotonic() < deadline and not any(marker in ln for ln in lines):
+        line = process.stdout.readline()
+        if not line and process.poll() is not None:
+            break
+        lines.append(line)
+    return ''.join(lines)
+
+
 def params_file(tmp_path, body):
     path = tmp_path / 'params.yaml'
     path.write_text(body)
@@ -83,17 +101,9 @@ def test_cuda_requested_without_cuda_fails_at_start():
 def test_unknown_names_are_warned_about_and_ros_names_accepted(tmp_path):
     path = params_file(tmp_path, 'dvgt2:\n  ros__parameters:\n    windw: 5\n'
                                  '    use_sim_time: true\n    warmup: false\n')
-    process = subprocess.Popen([*NODE, '--ros-args', '--params-file', path, '-p', 'device:=cpu',
-                                '-p', 'untrained_warning_period:=600.0'], env=node_env(),
-                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    process = start_node(path)
     try:
-        lines, deadline = [], time.monotonic() + 120
-        while time.monotonic() < deadline and not any('ignoring unknown' in ln for ln in lines):
-            line = process.stdout.readline()
-            if not line and process.poll() is not None:
-                break
-            lines.append(line)
-        text = ''.join(lines)
+        text = read_until(process, 'ignoring unknown')
         assert "ignoring unknown parameter(s) ['windw']" in text, text
         assert 'use_sim_time' not in text.split('ignoring unknown')[1].splitlines()[0]
         process.send_signal(signal.SIGINT)
@@ -111,20 +121,12 @@ def test_a_signal_right_after_start_up_exits_cleanly(sig, tmp_path):
     # The warning about an unknown name is the node's last line before it spins.
     path = params_file(tmp_path, 'dvgt2:\n  ros__parameters:\n    windw: 5\n    warmup: false\n')
     for attempt in range(3):
-        process = subprocess.Popen([*NODE, '--ros-args', '--params-file', path, '-p',
-                                    'device:=cpu', '-p', 'untrained_warning_period:=600.0'],
-                                   env=node_env(), stdout=subprocess.PIPE,
-                                   stderr=subprocess.STDOUT, text=True)
+        process = start_node(path)
         try:
-            lines, deadline = [], time.monotonic() + 120
-            while time.monotonic() < deadline and not any('ignoring' in ln for ln in lines):
-                line = process.stdout.readline()
-                if not line and process.poll() is not None:
-                    break
-                lines.append(line)
+            text = read_until(process, 'ignoring unknown')
             process.send_signal(sig)
             output, _ = process.communicate(timeout=30)
-            assert process.returncode == 0, (attempt, ''.join(lines) + output)
+            assert process.returncode == 0, (attempt, text + output)
             assert 'Traceback' not in output
         finally:
             if process.poll() is None:
